@@ -1,0 +1,199 @@
+//! Particle generation: tank, fluid blocks and wedge on the `l0` lattice.
+
+use glam::DVec2;
+
+use super::{CaseError, CaseFile, MotionType, ProbeType};
+use crate::mps::probes::{Probe, ProbeKind};
+use crate::mps::{
+    Aabb, BodyMotion, FluidProperties, ParticleKind, Particles, RigidBody, SimulationSetup, SolverSettings,
+    Wedge,
+};
+
+/// A case turned into particles and probes, ready to simulate.
+#[derive(Clone, Debug)]
+pub struct Scene {
+    /// The validated case it came from.
+    pub case: CaseFile,
+    /// Everything `Simulation::new` takes.
+    pub setup: SimulationSetup,
+    /// Probes in column order.
+    pub probes: Vec<Probe>,
+    /// Still-water level the wedge's drop height is measured from, m.
+    pub water_level: f64,
+}
+
+/// Number of lattice cells of size `l0` in `length`, rounded.
+fn cells(length: f64, l0: f64) -> i64 {
+    (length / l0).round() as i64
+}
+
+/// Generates the scene of a validated case.
+pub fn build_scene(case: &CaseFile, file: &str) -> Result<Scene, CaseError> {
+    let s = &case.solver;
+    let l0 = s.l0;
+    let tank = &case.tank;
+    let nx = cells(tank.width, l0);
+    let ny = cells(tank.height, l0);
+    let width = nx as f64 * l0;
+    let height = ny as f64 * l0;
+    let layers = (tank.wall_layers + tank.dummy_layers) as i64;
+    let mut particles = Particles::default();
+
+    // Fluid blocks, minus what the wedge occupies.
+    let water_level = case.fluid_blocks.iter().map(|b| b.y_max).fold(0.0, f64::max);
+    let wedge = case.wedge.as_ref().map(|w| {
+        let geometry = Wedge { deadrise: w.deadrise_deg.to_radians(), breadth: w.breadth };
+        let keel = DVec2::new(w.keel_x, water_level + w.drop_height);
+        (w, geometry, keel)
+    });
+    let mut occupied = vec![false; ((nx + 1) * (ny + 1)) as usize];
+    for b in &case.fluid_blocks {
+        let i0 = cells(b.x_min, l0);
+        let i1 = cells(b.x_max, l0).min(nx);
+        let j0 = cells(b.y_min, l0);
+        let j1 = cells(b.y_max, l0).min(ny);
+        for j in j0..j1 {
+            for i in i0..i1 {
+                let slot = (j * (nx + 1) + i) as usize;
+                if occupied[slot] {
+                    continue;
+                }
+                let p = DVec2::new((i as f64 + 0.5) * l0, (j as f64 + 0.5) * l0);
+                if let Some((_, geometry, keel)) = &wedge
+                    && depth_inside_wedge(geometry, p - *keel) > -0.5 * l0
+                {
+                    continue;
+                }
+                occupied[slot] = true;
+                particles.push(ParticleKind::Fluid, p);
+            }
+        }
+    }
+    if particles.is_empty() {
+        return Err(CaseError::Geometry {
+            file: file.into(),
+            key: "fluid_block".into(),
+            message: format!("the blocks hold no particle at l0 = {l0} m"),
+        });
+    }
+
+    // Tank: bottom, left and right walls; layer 0..wall_layers is wall, the rest dummy.
+    let kind_of_layer = |layer: i64| {
+        if layer < tank.wall_layers as i64 { ParticleKind::Wall } else { ParticleKind::DummyWall }
+    };
+    for k in 0..layers {
+        for i in -layers..nx + layers {
+            let horizontal = if i < 0 { -1 - i } else if i >= nx { i - nx } else { -1 };
+            let layer = k.max(horizontal);
+            let p = DVec2::new((i as f64 + 0.5) * l0, -(k as f64 + 0.5) * l0);
+            particles.push(kind_of_layer(layer), p);
+        }
+    }
+    for k in 0..layers {
+        for j in 0..ny {
+            let y = (j as f64 + 0.5) * l0;
+            particles.push(kind_of_layer(k), DVec2::new(-(k as f64 + 0.5) * l0, y));
+            particles.push(kind_of_layer(k), DVec2::new(width + (k as f64 + 0.5) * l0, y));
+        }
+    }
+
+    // The wedge.
+    let mut top = height;
+    let body = wedge.map(|(w, geometry, keel)| {
+        let shape = geometry.particles(l0, w.interior_layers);
+        let first_particle = particles.len();
+        for (offset, kind) in shape.offsets.iter().zip(&shape.kinds) {
+            particles.push(*kind, keel + *offset);
+        }
+        top = top.max(keel.y + geometry.height());
+        let g = case.fluid.gravity;
+        let (motion, velocity) = match w.motion {
+            MotionType::FreeFall => {
+                let speed = w
+                    .impact_velocity
+                    .map_or(0.0, |vi| (vi * vi - 2.0 * g * w.drop_height.max(0.0)).max(0.0).sqrt());
+                (BodyMotion::FreeFall { mass_per_metre: w.mass_per_metre.unwrap_or(1.0) }, -speed)
+            }
+            MotionType::ConstantVelocity => (BodyMotion::ConstantVelocity, -w.velocity.unwrap_or(0.0)),
+            MotionType::Fixed => (BodyMotion::Fixed, 0.0),
+        };
+        RigidBody {
+            wedge: geometry,
+            motion,
+            shape,
+            first_particle,
+            keel,
+            velocity,
+            acceleration: 0.0,
+            fluid_force: DVec2::ZERO,
+        }
+    });
+
+    let margin = (layers + 1) as f64 * l0;
+    let domain = Aabb {
+        min: DVec2::new(-margin, -margin),
+        max: DVec2::new(width + margin, top + height.max(top)),
+    };
+
+    let mut probes: Vec<Probe> = case
+        .probes
+        .iter()
+        .map(|p| Probe {
+            name: p.name.clone(),
+            kind: match p.kind {
+                ProbeType::Pressure => {
+                    let [x, y] = p.position.unwrap_or_default();
+                    ProbeKind::Pressure { position: DVec2::new(x, y) }
+                }
+                ProbeType::SurgeFront => ProbeKind::SurgeFront { wall_x: 0.0 },
+                ProbeType::WaterHeight => ProbeKind::WaterHeight { x: p.x.unwrap_or_default(), floor_y: 0.0 },
+            },
+        })
+        .collect();
+    if let Some(w) = &case.wedge {
+        for (i, d) in w.probe_distances.iter().enumerate() {
+            probes.push(Probe { name: format!("P{}", i + 1), kind: ProbeKind::BodyPressure { distance: *d } });
+        }
+        probes.push(Probe { name: "wedge".into(), kind: ProbeKind::BodyMotion });
+        probes.push(Probe { name: "wetted_half_width".into(), kind: ProbeKind::WettedHalfWidth });
+    }
+
+    let settings = SolverSettings {
+        courant: s.courant,
+        max_dt: s.max_dt,
+        radius_number_density: s.radius_number_density,
+        radius_laplacian: s.radius_laplacian,
+        surface_threshold: s.surface_threshold,
+        ppe_tolerance: s.ppe_tolerance,
+        ppe_min_iterations: s.ppe_min_iterations,
+        ppe_max_iterations: s.ppe_max_iterations,
+        ppe_failure_residual: s.ppe_failure_residual,
+        collision_distance: s.collision_distance,
+        restitution: s.restitution,
+        compressibility: s.compressibility,
+        source_relaxation: s.source_relaxation,
+        clamp_negative_pressure: s.clamp_negative_pressure,
+        threads: s.threads,
+    };
+    let fluid = FluidProperties {
+        density: case.fluid.density,
+        kinematic_viscosity: case.fluid.kinematic_viscosity,
+        gravity: DVec2::new(0.0, -case.fluid.gravity),
+    };
+    Ok(Scene {
+        case: case.clone(),
+        setup: SimulationSetup { l0, fluid, settings, particles, body, domain },
+        probes,
+        water_level,
+    })
+}
+
+/// Signed distance of a body-frame point inside the wedge triangle, m
+/// (positive inside, negative outside; exact near the faces).
+fn depth_inside_wedge(wedge: &Wedge, p: DVec2) -> f64 {
+    let (sin_b, cos_b) = wedge.deadrise.sin_cos();
+    let to_right = p.y * cos_b - p.x * sin_b;
+    let to_left = p.y * cos_b + p.x * sin_b;
+    let to_top = wedge.height() - p.y;
+    to_right.min(to_left).min(to_top)
+}

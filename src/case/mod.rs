@@ -1,0 +1,505 @@
+//! Case files: TOML (serde) → validated parameters → generated particles.
+//!
+//! All validation lives here. Errors name the key, the value and what is allowed.
+
+mod build;
+mod overrides;
+
+use serde::{Deserialize, Serialize};
+
+pub use build::{Scene, build_scene};
+pub use overrides::apply_override;
+
+/// The default case, embedded in the binary: the source paper's 45° wedge drop.
+pub const DEFAULT_CASE: &str = include_str!("../../cases/wedge45_drop.toml");
+/// File name shown for the embedded default case.
+pub const DEFAULT_CASE_NAME: &str = "cases/wedge45_drop.toml (embedded)";
+
+/// Why a case could not be loaded.
+#[derive(Debug, thiserror::Error)]
+pub enum CaseError {
+    /// The file could not be read.
+    #[error("cannot read case file {path}: {source}")]
+    Read {
+        /// File path.
+        path: String,
+        /// I/O error.
+        source: std::io::Error,
+    },
+    /// The file is not valid TOML.
+    #[error("{file}: not valid TOML: {message}")]
+    Syntax {
+        /// File name.
+        file: String,
+        /// Parser message, with line and column.
+        message: String,
+    },
+    /// A key is unknown, missing or of the wrong type.
+    #[error("{file}: key `{key}`: {message}")]
+    Key {
+        /// File name.
+        file: String,
+        /// Dotted key path.
+        key: String,
+        /// What is wrong.
+        message: String,
+    },
+    /// A value is outside its allowed range.
+    #[error("{file}: `{key}` = {value} is out of range: allowed {allowed}")]
+    Range {
+        /// File name.
+        file: String,
+        /// Dotted key path.
+        key: String,
+        /// The value given.
+        value: String,
+        /// The allowed range, in words.
+        allowed: String,
+    },
+    /// Values are each valid but do not fit together (a block outside the tank, say).
+    #[error("{file}: `{key}`: {message}")]
+    Geometry {
+        /// File name.
+        file: String,
+        /// Dotted key path.
+        key: String,
+        /// What does not fit.
+        message: String,
+    },
+    /// A `--set key=value` override could not be applied.
+    #[error("--set {assignment}: {message}")]
+    Override {
+        /// The override as given.
+        assignment: String,
+        /// What is wrong.
+        message: String,
+    },
+}
+
+/// A whole case file. Every length in m, time in s, angle in degrees.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CaseFile {
+    /// `[case]`: name and duration.
+    pub case: CaseSection,
+    /// `[fluid]`: fluid properties.
+    #[serde(default)]
+    pub fluid: FluidSection,
+    /// `[solver]`: spacing and numerical settings.
+    pub solver: SolverSection,
+    /// `[tank]`: the open-topped tank.
+    pub tank: TankSection,
+    /// `[[fluid_block]]`: rectangles of fluid.
+    #[serde(default, rename = "fluid_block", skip_serializing_if = "Vec::is_empty")]
+    pub fluid_blocks: Vec<FluidBlock>,
+    /// `[[probe]]`: fixed probes.
+    #[serde(default, rename = "probe", skip_serializing_if = "Vec::is_empty")]
+    pub probes: Vec<ProbeSection>,
+    /// `[wedge]`: an optional rigid wedge.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub wedge: Option<WedgeSection>,
+    /// `[output]`: what the runner writes besides probes.
+    #[serde(default)]
+    pub output: OutputSection,
+}
+
+/// `[case]`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CaseSection {
+    /// Case name, written to the summary.
+    pub name: String,
+    /// Free text.
+    #[serde(default)]
+    pub description: String,
+    /// Simulated time to run, s.
+    pub end_time: f64,
+}
+
+/// `[fluid]`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct FluidSection {
+    /// Density ρ, kg/m³.
+    pub density: f64,
+    /// Kinematic viscosity ν, m²/s (0: inviscid).
+    pub kinematic_viscosity: f64,
+    /// Gravitational acceleration g, m/s², acting along -y.
+    pub gravity: f64,
+}
+
+impl Default for FluidSection {
+    fn default() -> Self {
+        Self { density: 1000.0, kinematic_viscosity: 0.0, gravity: 9.81 }
+    }
+}
+
+/// `[solver]`: `l0` and the method's settings (defaults: the paper's Table 1).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SolverSection {
+    /// Initial particle spacing `l0`, m.
+    pub l0: f64,
+    /// Courant number, `Δt ≤ C l0/u_max`.
+    pub courant: f64,
+    /// Largest time step, s.
+    pub max_dt: f64,
+    /// Radius for number density and gradient, in `l0`.
+    pub radius_number_density: f64,
+    /// Radius for the Laplacian, in `l0`.
+    pub radius_laplacian: f64,
+    /// Free-surface (Dirichlet) threshold β.
+    pub surface_threshold: f64,
+    /// Pressure-solve relative residual tolerance.
+    pub ppe_tolerance: f64,
+    /// Pressure-solve iterations at least.
+    pub ppe_min_iterations: usize,
+    /// Pressure-solve iterations at most.
+    pub ppe_max_iterations: usize,
+    /// Relative residual above which a step fails.
+    pub ppe_failure_residual: f64,
+    /// Collision distance, in `l0`.
+    pub collision_distance: f64,
+    /// Collision restitution coefficient.
+    pub restitution: f64,
+    /// Artificial compressibility, 1/Pa.
+    pub compressibility: f64,
+    /// Source-term relaxation factor.
+    pub source_relaxation: f64,
+    /// Clamp negative pressures to zero.
+    pub clamp_negative_pressure: bool,
+    /// Solver threads, 0 for all cores.
+    pub threads: usize,
+}
+
+impl Default for SolverSection {
+    fn default() -> Self {
+        let s = crate::mps::SolverSettings::default();
+        Self {
+            l0: 0.01,
+            courant: s.courant,
+            max_dt: s.max_dt,
+            radius_number_density: s.radius_number_density,
+            radius_laplacian: s.radius_laplacian,
+            surface_threshold: s.surface_threshold,
+            ppe_tolerance: s.ppe_tolerance,
+            ppe_min_iterations: s.ppe_min_iterations,
+            ppe_max_iterations: s.ppe_max_iterations,
+            ppe_failure_residual: s.ppe_failure_residual,
+            collision_distance: s.collision_distance,
+            restitution: s.restitution,
+            compressibility: s.compressibility,
+            source_relaxation: s.source_relaxation,
+            clamp_negative_pressure: s.clamp_negative_pressure,
+            threads: s.threads,
+        }
+    }
+}
+
+/// `[tank]`: inner bottom-left corner at the origin, open top.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TankSection {
+    /// Inner width, m (rounded to whole spacings).
+    pub width: f64,
+    /// Wall height, m (rounded to whole spacings).
+    pub height: f64,
+    /// Wall layers in the pressure equation.
+    #[serde(default = "one")]
+    pub wall_layers: usize,
+    /// Dummy layers outside them (number density only).
+    #[serde(default = "two")]
+    pub dummy_layers: usize,
+}
+
+fn one() -> usize {
+    1
+}
+fn two() -> usize {
+    2
+}
+
+/// `[[fluid_block]]`: a rectangle filled on the lattice.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FluidBlock {
+    /// Left edge, m.
+    pub x_min: f64,
+    /// Right edge, m.
+    pub x_max: f64,
+    /// Bottom edge, m.
+    pub y_min: f64,
+    /// Top edge, m.
+    pub y_max: f64,
+}
+
+/// What a fixed probe measures.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ProbeType {
+    /// Pressure at `position`.
+    Pressure,
+    /// Furthest fluid particle along x from the tank's left wall.
+    SurgeFront,
+    /// Water height at `x`.
+    WaterHeight,
+}
+
+/// `[[probe]]`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ProbeSection {
+    /// Column name in `probes.csv`.
+    pub name: String,
+    /// `pressure`, `surge_front` or `water_height`.
+    pub kind: ProbeType,
+    /// `[x, y]`, m (pressure probes).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub position: Option<[f64; 2]>,
+    /// x, m (water-height probes).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub x: Option<f64>,
+}
+
+/// How the wedge moves.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum MotionType {
+    /// Gravity plus the fluid's vertical force.
+    FreeFall,
+    /// Prescribed entry speed.
+    ConstantVelocity,
+    /// Held in place.
+    Fixed,
+}
+
+/// `[wedge]`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct WedgeSection {
+    /// Deadrise angle β, degrees (5 to 85).
+    pub deadrise_deg: f64,
+    /// Breadth across the top, m.
+    pub breadth: f64,
+    /// Keel's horizontal position, m.
+    pub keel_x: f64,
+    /// Keel height above the still-water level at the start, m (negative: immersed).
+    pub drop_height: f64,
+    /// `free_fall`, `constant_velocity` or `fixed`.
+    pub motion: MotionType,
+    /// Falling mass per metre of span, kg/m (free fall).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub mass_per_metre: Option<f64>,
+    /// Downward entry speed, m/s (constant velocity).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub velocity: Option<f64>,
+    /// Downward speed when the keel reaches the water, m/s (free fall; default: from rest).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub impact_velocity: Option<f64>,
+    /// Pressure probes P1..Pn: distances along the right face from the keel, m.
+    #[serde(default)]
+    pub probe_distances: Vec<f64>,
+    /// Interior particle layers behind the surface layer.
+    #[serde(default = "two")]
+    pub interior_layers: usize,
+}
+
+/// `[output]`.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct OutputSection {
+    /// Interval between VTK particle snapshots, s (0: none).
+    pub vtk_interval: f64,
+}
+
+impl CaseFile {
+    /// Reads and validates a case file, applying `key=value` overrides.
+    pub fn load(path: &std::path::Path, overrides: &[String]) -> Result<Self, CaseError> {
+        let text = std::fs::read_to_string(path)
+            .map_err(|source| CaseError::Read { path: path.display().to_string(), source })?;
+        Self::parse(&text, &path.display().to_string(), overrides)
+    }
+
+    /// Parses and validates case text; `file` names it in errors.
+    pub fn parse(text: &str, file: &str, overrides: &[String]) -> Result<Self, CaseError> {
+        let mut table: toml::Table = text
+            .parse()
+            .map_err(|e: toml::de::Error| CaseError::Syntax { file: file.to_string(), message: e.to_string() })?;
+        for assignment in overrides {
+            apply_override(&mut table, assignment)?;
+        }
+        let case: CaseFile = serde_path_to_error::deserialize(toml::Value::Table(table)).map_err(|e| {
+            let key = e.path().to_string();
+            CaseError::Key { file: file.to_string(), key, message: e.into_inner().to_string() }
+        })?;
+        case.validate(file)?;
+        Ok(case)
+    }
+
+    /// The case as TOML text.
+    pub fn to_toml(&self) -> String {
+        toml::to_string_pretty(self).unwrap_or_default()
+    }
+
+    /// Checks every value against its physical range.
+    pub fn validate(&self, file: &str) -> Result<(), CaseError> {
+        let v = Validator { file };
+        v.range("case.end_time", self.case.end_time, Bound::Above(0.0), Bound::AtMost(1000.0))?;
+        v.range("fluid.density", self.fluid.density, Bound::Above(0.0), Bound::AtMost(1e5))?;
+        v.range("fluid.kinematic_viscosity", self.fluid.kinematic_viscosity, Bound::AtLeast(0.0), Bound::AtMost(1.0))?;
+        v.range("fluid.gravity", self.fluid.gravity, Bound::AtLeast(0.0), Bound::AtMost(100.0))?;
+        let s = &self.solver;
+        v.range("solver.l0", s.l0, Bound::Above(0.0), Bound::AtMost(1.0))?;
+        v.range("solver.courant", s.courant, Bound::Above(0.0), Bound::AtMost(1.0))?;
+        v.range("solver.max_dt", s.max_dt, Bound::Above(0.0), Bound::AtMost(0.1))?;
+        v.range("solver.radius_number_density", s.radius_number_density, Bound::AtLeast(1.5), Bound::AtMost(5.0))?;
+        v.range("solver.radius_laplacian", s.radius_laplacian, Bound::AtLeast(1.5), Bound::AtMost(6.0))?;
+        v.range("solver.surface_threshold", s.surface_threshold, Bound::Above(0.0), Bound::Below(1.0))?;
+        v.range("solver.ppe_tolerance", s.ppe_tolerance, Bound::Above(0.0), Bound::Below(1.0))?;
+        v.range("solver.ppe_max_iterations", s.ppe_max_iterations as f64, Bound::AtLeast(1.0), Bound::AtMost(100_000.0))?;
+        v.range(
+            "solver.ppe_min_iterations",
+            s.ppe_min_iterations as f64,
+            Bound::AtLeast(0.0),
+            Bound::AtMost(s.ppe_max_iterations as f64),
+        )?;
+        v.range("solver.ppe_failure_residual", s.ppe_failure_residual, Bound::AtLeast(s.ppe_tolerance), Bound::AtMost(1.0))?;
+        v.range("solver.collision_distance", s.collision_distance, Bound::AtLeast(0.0), Bound::Below(1.0))?;
+        v.range("solver.restitution", s.restitution, Bound::AtLeast(0.0), Bound::AtMost(1.0))?;
+        v.range("solver.compressibility", s.compressibility, Bound::AtLeast(0.0), Bound::AtMost(1e-6))?;
+        v.range("solver.source_relaxation", s.source_relaxation, Bound::Above(0.0), Bound::AtMost(1.0))?;
+        v.range("solver.threads", s.threads as f64, Bound::AtLeast(0.0), Bound::AtMost(1024.0))?;
+        let t = &self.tank;
+        v.range("tank.width", t.width, Bound::AtLeast(4.0 * s.l0), Bound::AtMost(100.0))?;
+        v.range("tank.height", t.height, Bound::AtLeast(4.0 * s.l0), Bound::AtMost(100.0))?;
+        v.range("tank.wall_layers", t.wall_layers as f64, Bound::AtLeast(1.0), Bound::AtMost(4.0))?;
+        v.range("tank.dummy_layers", t.dummy_layers as f64, Bound::AtLeast(0.0), Bound::AtMost(8.0))?;
+        if self.fluid_blocks.is_empty() {
+            return Err(CaseError::Geometry {
+                file: file.into(),
+                key: "fluid_block".into(),
+                message: "the case needs at least one [[fluid_block]]".into(),
+            });
+        }
+        for (i, b) in self.fluid_blocks.iter().enumerate() {
+            let key = |k: &str| format!("fluid_block[{i}].{k}");
+            v.range(&key("x_min"), b.x_min, Bound::AtLeast(0.0), Bound::Below(t.width))?;
+            v.range(&key("x_max"), b.x_max, Bound::AtLeast(b.x_min + s.l0), Bound::AtMost(t.width))?;
+            v.range(&key("y_min"), b.y_min, Bound::AtLeast(0.0), Bound::Below(t.height))?;
+            v.range(&key("y_max"), b.y_max, Bound::AtLeast(b.y_min + s.l0), Bound::AtMost(t.height))?;
+        }
+        for (i, p) in self.probes.iter().enumerate() {
+            let key = |k: &str| format!("probe[{i}].{k}");
+            match p.kind {
+                ProbeType::Pressure => {
+                    let Some([x, y]) = p.position else {
+                        return Err(v.missing(&key("position"), "a pressure probe needs position = [x, y] in m"));
+                    };
+                    v.range(&key("position[0]"), x, Bound::AtLeast(0.0), Bound::AtMost(t.width))?;
+                    v.range(&key("position[1]"), y, Bound::AtLeast(0.0), Bound::AtMost(t.height))?;
+                }
+                ProbeType::WaterHeight => {
+                    let Some(x) = p.x else {
+                        return Err(v.missing(&key("x"), "a water_height probe needs x in m"));
+                    };
+                    v.range(&key("x"), x, Bound::AtLeast(0.0), Bound::AtMost(t.width))?;
+                }
+                ProbeType::SurgeFront => {}
+            }
+        }
+        if let Some(w) = &self.wedge {
+            v.range("wedge.deadrise_deg", w.deadrise_deg, Bound::AtLeast(5.0), Bound::AtMost(85.0))?;
+            v.range("wedge.breadth", w.breadth, Bound::AtLeast(4.0 * s.l0), Bound::AtMost(t.width))?;
+            v.range(
+                "wedge.keel_x",
+                w.keel_x,
+                Bound::AtLeast(0.5 * w.breadth),
+                Bound::AtMost(t.width - 0.5 * w.breadth),
+            )?;
+            let height = 0.5 * w.breadth * w.deadrise_deg.to_radians().tan();
+            v.range("wedge.drop_height", w.drop_height, Bound::Above(-height), Bound::AtMost(2.0))?;
+            v.range("wedge.interior_layers", w.interior_layers as f64, Bound::AtLeast(0.0), Bound::AtMost(8.0))?;
+            match w.motion {
+                MotionType::FreeFall => {
+                    let Some(m) = w.mass_per_metre else {
+                        return Err(v.missing("wedge.mass_per_metre", "free_fall needs the falling mass per metre of span, kg/m"));
+                    };
+                    v.range("wedge.mass_per_metre", m, Bound::Above(0.0), Bound::AtMost(1e5))?;
+                    if let Some(vi) = w.impact_velocity {
+                        let from_rest = (2.0 * self.fluid.gravity * w.drop_height.max(0.0)).sqrt();
+                        v.range("wedge.impact_velocity", vi, Bound::AtLeast(from_rest), Bound::AtMost(50.0))?;
+                    }
+                }
+                MotionType::ConstantVelocity => {
+                    let Some(speed) = w.velocity else {
+                        return Err(v.missing("wedge.velocity", "constant_velocity needs velocity, the downward entry speed in m/s"));
+                    };
+                    v.range("wedge.velocity", speed, Bound::AtLeast(0.0), Bound::AtMost(50.0))?;
+                }
+                MotionType::Fixed => {}
+            }
+            let face = 0.5 * w.breadth / w.deadrise_deg.to_radians().cos();
+            for (i, d) in w.probe_distances.iter().enumerate() {
+                v.range(&format!("wedge.probe_distances[{i}]"), *d, Bound::AtLeast(0.0), Bound::AtMost(face))?;
+            }
+        }
+        v.range("output.vtk_interval", self.output.vtk_interval, Bound::AtLeast(0.0), Bound::AtMost(1000.0))?;
+        Ok(())
+    }
+}
+
+/// One end of an allowed range.
+#[derive(Clone, Copy, Debug)]
+enum Bound {
+    Above(f64),
+    AtLeast(f64),
+    Below(f64),
+    AtMost(f64),
+}
+
+struct Validator<'a> {
+    file: &'a str,
+}
+
+impl Validator<'_> {
+    fn range(&self, key: &str, value: f64, low: Bound, high: Bound) -> Result<(), CaseError> {
+        let ok_low = match low {
+            Bound::Above(l) => value > l,
+            Bound::AtLeast(l) => value >= l,
+            _ => unreachable!("lower bound"),
+        };
+        let ok_high = match high {
+            Bound::Below(h) => value < h,
+            Bound::AtMost(h) => value <= h,
+            _ => unreachable!("upper bound"),
+        };
+        if ok_low && ok_high && value.is_finite() {
+            return Ok(());
+        }
+        let low_text = match low {
+            Bound::Above(l) => format!("{} < {key}", fmt_num(l)),
+            Bound::AtLeast(l) => format!("{} ≤ {key}", fmt_num(l)),
+            _ => String::new(),
+        };
+        let high_text = match high {
+            Bound::Below(h) => format!(" < {}", fmt_num(h)),
+            Bound::AtMost(h) => format!(" ≤ {}", fmt_num(h)),
+            _ => String::new(),
+        };
+        Err(CaseError::Range {
+            file: self.file.into(),
+            key: key.into(),
+            value: fmt_num(value),
+            allowed: format!("{low_text}{high_text}"),
+        })
+    }
+
+    fn missing(&self, key: &str, message: &str) -> CaseError {
+        CaseError::Key { file: self.file.into(), key: key.into(), message: format!("missing: {message}") }
+    }
+}
+
+fn fmt_num(x: f64) -> String {
+    let r = (x * 1e6).round() / 1e6;
+    if r != 0.0 && (r.abs() < 1e-3 || r.abs() >= 1e6) { format!("{x:e}") } else { format!("{r}") }
+}

@@ -1,0 +1,2 @@
+pub mod mps;
+pub mod case;

@@ -1,0 +1,19 @@
+//! The MPS solver: a plain library on glam and rayon, with no Bevy in it.
+//!
+//! Vocabulary follows Koshizuka & Oka (1996) and the source paper
+//! (`number_density`, `n0`, `lambda`, `re`, `l0`, `beta`, `ppe`).
+
+pub mod body;
+pub mod kernel;
+pub mod neighbours;
+pub mod operators;
+pub mod particles;
+pub mod ppe;
+pub mod probes;
+pub mod simulation;
+
+pub use body::{BodyMotion, BodyShape, RigidBody, Wedge};
+pub use kernel::{KernelConstants, LatticeConstants, weight};
+pub use neighbours::{Aabb, CellGrid, NeighbourList};
+pub use particles::{ParticleKind, Particles, PressureCondition};
+pub use simulation::{FluidProperties, PhaseTimes, SimError, Simulation, SimulationSetup, SolverSettings, StepStats};

@@ -1,0 +1,261 @@
+//! Neighbour search on a uniform cell grid, O(N), into a flat CSR list.
+
+use glam::DVec2;
+use rayon::prelude::*;
+
+/// Axis-aligned rectangle, m.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Aabb {
+    /// Lower-left corner, m.
+    pub min: DVec2,
+    /// Upper-right corner, m.
+    pub max: DVec2,
+}
+
+impl Aabb {
+    /// Whether `p` lies inside (boundary included).
+    #[inline]
+    pub fn contains(&self, p: DVec2) -> bool {
+        p.x >= self.min.x && p.x <= self.max.x && p.y >= self.min.y && p.y <= self.max.y
+    }
+}
+
+/// Neighbours of every particle within a radius, as a CSR list: the
+/// neighbours of `i` are `indices[offsets[i]..offsets[i + 1]]`, ascending by
+/// index, never `i` itself. The same pattern is the pressure matrix's.
+#[derive(Clone, Debug, Default)]
+pub struct NeighbourList {
+    /// Row offsets, length `n + 1`.
+    pub offsets: Vec<usize>,
+    /// Neighbour indices.
+    pub indices: Vec<u32>,
+}
+
+impl NeighbourList {
+    /// Neighbours of particle `i`.
+    #[inline]
+    pub fn of(&self, i: usize) -> &[u32] {
+        &self.indices[self.offsets[i]..self.offsets[i + 1]]
+    }
+
+    /// Number of particles the list covers.
+    pub fn len(&self) -> usize {
+        self.offsets.len().saturating_sub(1)
+    }
+
+    /// True when the list covers no particle.
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    /// Mean neighbour count.
+    pub fn mean_count(&self) -> f64 {
+        if self.is_empty() {
+            0.0
+        } else {
+            self.indices.len() as f64 / self.len() as f64
+        }
+    }
+}
+
+/// A uniform grid of square cells of side `cell_size` over a fixed domain;
+/// particles are bucketed by a counting sort, so the result does not depend on
+/// the thread count.
+#[derive(Clone, Debug)]
+pub struct CellGrid {
+    domain: Aabb,
+    cell_size: f64,
+    columns: usize,
+    rows: usize,
+    /// `cell_start[c]..cell_start[c+1]` indexes `sorted` for cell `c`.
+    cell_start: Vec<usize>,
+    sorted: Vec<u32>,
+    cell_of: Vec<u32>,
+}
+
+impl CellGrid {
+    /// A grid over `domain` with cells of side `cell_size` (m, at least the
+    /// search radius).
+    pub fn new(domain: Aabb, cell_size: f64) -> Self {
+        let extent = domain.max - domain.min;
+        let columns = ((extent.x / cell_size).floor() as usize + 1).max(1);
+        let rows = ((extent.y / cell_size).floor() as usize + 1).max(1);
+        Self {
+            domain,
+            cell_size,
+            columns,
+            rows,
+            cell_start: vec![0; columns * rows + 1],
+            sorted: Vec::new(),
+            cell_of: Vec::new(),
+        }
+    }
+
+    #[inline]
+    fn cell_coords(&self, p: DVec2) -> (usize, usize) {
+        let rel = (p - self.domain.min) / self.cell_size;
+        let cx = (rel.x.max(0.0) as usize).min(self.columns - 1);
+        let cy = (rel.y.max(0.0) as usize).min(self.rows - 1);
+        (cx, cy)
+    }
+
+    /// Buckets the positions into cells. Positions must lie in the domain
+    /// (the caller checks); ones outside are clamped to the border cells.
+    pub fn rebuild(&mut self, positions: &[DVec2]) {
+        let n_cells = self.columns * self.rows;
+        let mut cell_of = std::mem::take(&mut self.cell_of);
+        cell_of.clear();
+        cell_of.extend(positions.iter().map(|p| {
+            let (cx, cy) = self.cell_coords(*p);
+            (cy * self.columns + cx) as u32
+        }));
+        self.cell_of = cell_of;
+        self.cell_start.clear();
+        self.cell_start.resize(n_cells + 1, 0);
+        for &c in &self.cell_of {
+            self.cell_start[c as usize + 1] += 1;
+        }
+        for c in 0..n_cells {
+            self.cell_start[c + 1] += self.cell_start[c];
+        }
+        let mut fill = self.cell_start.clone();
+        self.sorted.clear();
+        self.sorted.resize(positions.len(), 0);
+        for (i, &c) in self.cell_of.iter().enumerate() {
+            self.sorted[fill[c as usize]] = i as u32;
+            fill[c as usize] += 1;
+        }
+    }
+
+    /// Calls `visit(j)` for every particle `j != i` within `radius` of
+    /// `positions[i]`, in ascending cell order (and ascending index within a cell).
+    #[inline]
+    fn for_each_near(&self, positions: &[DVec2], i: usize, radius: f64, mut visit: impl FnMut(u32)) {
+        let p = positions[i];
+        let r2 = radius * radius;
+        let (cx, cy) = self.cell_coords(p);
+        let y0 = cy.saturating_sub(1);
+        let y1 = (cy + 1).min(self.rows - 1);
+        let x0 = cx.saturating_sub(1);
+        let x1 = (cx + 1).min(self.columns - 1);
+        for y in y0..=y1 {
+            let row = y * self.columns;
+            let start = self.cell_start[row + x0];
+            let end = self.cell_start[row + x1 + 1];
+            for &j in &self.sorted[start..end] {
+                if j as usize != i && (positions[j as usize] - p).length_squared() < r2 {
+                    visit(j);
+                }
+            }
+        }
+    }
+
+    /// Builds the CSR neighbour list of every particle within `radius` (m,
+    /// not above the cell size), in parallel, each row sorted by index.
+    pub fn neighbour_list(&self, positions: &[DVec2], radius: f64, list: &mut NeighbourList) {
+        debug_assert!(radius <= self.cell_size * (1.0 + 1e-12));
+        let n = positions.len();
+        let counts: Vec<usize> = (0..n)
+            .into_par_iter()
+            .map(|i| {
+                let mut c = 0;
+                self.for_each_near(positions, i, radius, |_| c += 1);
+                c
+            })
+            .collect();
+        list.offsets.clear();
+        list.offsets.reserve(n + 1);
+        list.offsets.push(0);
+        let mut total = 0;
+        for c in &counts {
+            total += c;
+            list.offsets.push(total);
+        }
+        list.indices.clear();
+        list.indices.resize(total, 0);
+        let mut rows: Vec<&mut [u32]> = Vec::with_capacity(n);
+        let mut rest = list.indices.as_mut_slice();
+        for c in &counts {
+            let (head, tail) = rest.split_at_mut(*c);
+            rows.push(head);
+            rest = tail;
+        }
+        rows.into_par_iter().enumerate().for_each(|(i, row)| {
+            let mut k = 0;
+            self.for_each_near(positions, i, radius, |j| {
+                row[k] = j;
+                k += 1;
+            });
+            row.sort_unstable();
+        });
+    }
+}
+
+/// The O(N²) reference search: the neighbours of every particle within
+/// `radius`, ascending. For tests of the grid search.
+pub fn brute_force_neighbours(positions: &[DVec2], radius: f64) -> Vec<Vec<u32>> {
+    let r2 = radius * radius;
+    (0..positions.len())
+        .map(|i| {
+            (0..positions.len())
+                .filter(|&j| j != i && (positions[j] - positions[i]).length_squared() < r2)
+                .map(|j| j as u32)
+                .collect()
+        })
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A deterministic pseudo-random cloud (SplitMix64), to avoid a `rand` dependency.
+    fn cloud(n: usize, size: f64) -> Vec<DVec2> {
+        let mut state = 0x9E37_79B9_7F4A_7C15u64;
+        let mut next = || {
+            state = state.wrapping_add(0x9E37_79B9_7F4A_7C15);
+            let mut z = state;
+            z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+            z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+            ((z ^ (z >> 31)) >> 11) as f64 / (1u64 << 53) as f64
+        };
+        (0..n).map(|_| DVec2::new(next() * size, next() * size)).collect()
+    }
+
+    #[test]
+    fn grid_search_equals_brute_force() {
+        let positions = cloud(3000, 1.0);
+        let radius = 0.04;
+        let domain = Aabb { min: DVec2::ZERO, max: DVec2::splat(1.0) };
+        let mut grid = CellGrid::new(domain, radius);
+        grid.rebuild(&positions);
+        let mut list = NeighbourList::default();
+        grid.neighbour_list(&positions, radius, &mut list);
+        let oracle = brute_force_neighbours(&positions, radius);
+        assert_eq!(list.len(), positions.len());
+        let mut total = 0;
+        for (i, expected) in oracle.iter().enumerate() {
+            assert_eq!(list.of(i), expected.as_slice(), "particle {i}");
+            total += expected.len();
+        }
+        assert!(total > 10 * positions.len(), "the test cloud must have neighbours");
+    }
+
+    #[test]
+    fn smaller_radius_than_cell_and_lattice_points_on_cell_edges() {
+        // A lattice whose points sit exactly on cell boundaries.
+        let l0 = 0.01;
+        let positions: Vec<DVec2> = (0..40)
+            .flat_map(|i| (0..30).map(move |j| DVec2::new(i as f64 * l0, j as f64 * l0)))
+            .collect();
+        let domain = Aabb { min: DVec2::ZERO, max: DVec2::new(0.4, 0.3) };
+        let mut grid = CellGrid::new(domain, 4.0 * l0);
+        grid.rebuild(&positions);
+        let mut list = NeighbourList::default();
+        grid.neighbour_list(&positions, 2.1 * l0, &mut list);
+        let oracle = brute_force_neighbours(&positions, 2.1 * l0);
+        for (i, expected) in oracle.iter().enumerate() {
+            assert_eq!(list.of(i), expected.as_slice(), "particle {i}");
+        }
+    }
+}

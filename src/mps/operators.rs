@@ -1,0 +1,196 @@
+//! The MPS particle interaction models, each a small function over slices.
+//!
+//! `d = 2` throughout. Every function reads the neighbours of particle `i`
+//! from a [`NeighbourList`] built at a radius at least the operator's and
+//! skips those beyond the operator's own radius.
+
+use glam::DVec2;
+use rayon::prelude::*;
+
+use super::kernel::{LatticeConstants, weight};
+use super::neighbours::NeighbourList;
+
+/// Space dimension.
+pub const DIMENSION: f64 = 2.0;
+
+/// Particle number density `n_i = Σ_{j≠i} w(|r_j - r_i|)` (Eq. 9 evaluated at
+/// the current positions) for the particles where `wanted(i)`; others get 0.
+pub fn number_density(
+    positions: &[DVec2],
+    neighbours: &NeighbourList,
+    radius: f64,
+    wanted: impl Fn(usize) -> bool + Sync,
+    out: &mut [f64],
+) {
+    out.par_iter_mut().enumerate().for_each(|(i, n)| {
+        *n = if wanted(i) {
+            let p = positions[i];
+            neighbours
+                .of(i)
+                .iter()
+                .map(|&j| weight((positions[j as usize] - p).length(), radius))
+                .sum()
+        } else {
+            0.0
+        };
+    });
+}
+
+/// Gradient model `<∇φ>_i = (d/n0) Σ_{j≠i} (φ_j - φ_i)/|r_ij|² · r_ij · w(|r_ij|)`
+/// (Eq. 8) for one particle, over the neighbours where `counts(j)`.
+pub fn gradient_at(
+    i: usize,
+    positions: &[DVec2],
+    values: &[f64],
+    neighbours: &NeighbourList,
+    constants: &LatticeConstants,
+    counts: impl Fn(usize) -> bool,
+) -> DVec2 {
+    gradient_with_reference(i, values[i], positions, values, neighbours, constants, counts)
+}
+
+/// Eq. 8 with `φ_i` replaced by `reference` (Koshizuka's stabilised form
+/// passes the neighbourhood minimum `P̂_i`, so that pressure forces stay
+/// repulsive).
+pub fn gradient_with_reference(
+    i: usize,
+    reference: f64,
+    positions: &[DVec2],
+    values: &[f64],
+    neighbours: &NeighbourList,
+    constants: &LatticeConstants,
+    counts: impl Fn(usize) -> bool,
+) -> DVec2 {
+    let p = positions[i];
+    let mut sum = DVec2::ZERO;
+    for &j in neighbours.of(i) {
+        let j = j as usize;
+        if !counts(j) {
+            continue;
+        }
+        let r_ij = positions[j] - p;
+        let r2 = r_ij.length_squared();
+        let w = weight(r2.sqrt(), constants.radius);
+        if w > 0.0 {
+            sum += r_ij * ((values[j] - reference) * w / r2);
+        }
+    }
+    sum * (DIMENSION / constants.n0)
+}
+
+/// Laplacian model `<∇²φ>_i = (2d/(λ n0)) Σ_{j≠i} (φ_j - φ_i) w(|r_ij|)`
+/// (Eq. 10, bracket as intended) for one particle, over neighbours where `counts(j)`.
+pub fn laplacian_at(
+    i: usize,
+    positions: &[DVec2],
+    values: &[f64],
+    neighbours: &NeighbourList,
+    constants: &LatticeConstants,
+    counts: impl Fn(usize) -> bool,
+) -> f64 {
+    let p = positions[i];
+    let mut sum = 0.0;
+    for &j in neighbours.of(i) {
+        let j = j as usize;
+        if counts(j) {
+            sum += (values[j] - values[i]) * weight((positions[j] - p).length(), constants.radius);
+        }
+    }
+    sum * (2.0 * DIMENSION / (constants.lambda * constants.n0))
+}
+
+/// Eq. 10 applied to a vector field (each component), for the viscous term.
+pub fn vector_laplacian_at(
+    i: usize,
+    positions: &[DVec2],
+    values: &[DVec2],
+    neighbours: &NeighbourList,
+    constants: &LatticeConstants,
+) -> DVec2 {
+    let p = positions[i];
+    let mut sum = DVec2::ZERO;
+    for &j in neighbours.of(i) {
+        let j = j as usize;
+        sum += (values[j] - values[i]) * weight((positions[j] - p).length(), constants.radius);
+    }
+    sum * (2.0 * DIMENSION / (constants.lambda * constants.n0))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::mps::neighbours::{Aabb, CellGrid};
+
+    fn lattice(l0: f64, nx: usize, ny: usize) -> Vec<DVec2> {
+        (0..nx)
+            .flat_map(|i| (0..ny).map(move |j| DVec2::new(i as f64 * l0, j as f64 * l0)))
+            .collect()
+    }
+
+    fn neighbours_of(positions: &[DVec2], radius: f64) -> NeighbourList {
+        let domain = Aabb { min: DVec2::splat(-0.1), max: DVec2::splat(1.0) };
+        let mut grid = CellGrid::new(domain, radius);
+        grid.rebuild(positions);
+        let mut list = NeighbourList::default();
+        grid.neighbour_list(positions, radius, &mut list);
+        list
+    }
+
+    fn interior(positions: &[DVec2], margin: f64, size: f64) -> Vec<usize> {
+        (0..positions.len())
+            .filter(|&i| {
+                let p = positions[i];
+                p.x > margin && p.y > margin && p.x < size - margin && p.y < size - margin
+            })
+            .collect()
+    }
+
+    #[test]
+    fn number_density_of_interior_equals_n0() {
+        let l0 = 0.01;
+        let positions = lattice(l0, 30, 30);
+        let c = LatticeConstants::for_lattice(l0, 2.1 * l0);
+        let list = neighbours_of(&positions, c.radius);
+        let mut n = vec![0.0; positions.len()];
+        number_density(&positions, &list, c.radius, |_| true, &mut n);
+        for i in interior(&positions, 3.0 * l0, 0.29) {
+            assert!((n[i] - c.n0).abs() < 1e-12);
+        }
+    }
+
+    #[test]
+    fn gradient_of_linear_field_is_exact_in_interior() {
+        let l0 = 0.01;
+        let positions = lattice(l0, 30, 30);
+        let c = LatticeConstants::for_lattice(l0, 2.1 * l0);
+        let list = neighbours_of(&positions, c.radius);
+        let slope = DVec2::new(3.0, -7.5);
+        let values: Vec<f64> = positions.iter().map(|p| 2.0 + slope.dot(*p)).collect();
+        for i in interior(&positions, 3.0 * l0, 0.29) {
+            let g = gradient_at(i, &positions, &values, &list, &c, |_| true);
+            assert!((g - slope).length() < 1e-9 * slope.length(), "{g} vs {slope}");
+        }
+    }
+
+    #[test]
+    fn laplacian_of_quadratic_field_is_exact_in_interior() {
+        let l0 = 0.01;
+        let positions = lattice(l0, 40, 40);
+        for radius in [2.1 * l0, 4.0 * l0] {
+            let c = LatticeConstants::for_lattice(l0, radius);
+            let list = neighbours_of(&positions, c.radius);
+            // φ = 3x² + 5y² + 2xy + x: ∇²φ = 16.
+            let values: Vec<f64> = positions
+                .iter()
+                .map(|p| 3.0 * p.x * p.x + 5.0 * p.y * p.y + 2.0 * p.x * p.y + p.x)
+                .collect();
+            for i in interior(&positions, 5.0 * l0, 0.39) {
+                let lap = laplacian_at(i, &positions, &values, &list, &c, |_| true);
+                assert!((lap - 16.0).abs() < 1e-6, "radius {radius}: {lap}");
+                let vectors: Vec<DVec2> = values.iter().map(|v| DVec2::new(*v, -*v)).collect();
+                let vl = vector_laplacian_at(i, &positions, &vectors, &list, &c);
+                assert!((vl - DVec2::new(16.0, -16.0)).length() < 1e-5);
+            }
+        }
+    }
+}
