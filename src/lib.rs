@@ -1,2 +1,13 @@
-pub mod mps;
+//! mps-lab: an interactive, real-time sandbox for impact hydrodynamics with
+//! the Moving Particle Semi-implicit method.
+//!
+//! - [`mps`]: the solver, plain Rust (no Bevy), f64.
+//! - [`case`]: case files, their validation and particle generation.
+//! - [`run`]: a simulation with probes, CSV streaming and the summary.
+//! - [`app`]: the Bevy plugin, headless runner and sandbox window.
+
+pub mod app;
 pub mod case;
+pub mod mps;
+pub mod run;
+pub mod vtk;

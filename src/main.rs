@@ -1,7 +1,99 @@
-use bevy::prelude::*;
-fn main() {
-    let _ = (glam::DVec2::ZERO, rayon::current_num_threads());
-    let _ = rfd::FileDialog::new();
-    let _: toml::Value = toml::from_str("a=1").unwrap();
-    App::new().add_plugins(DefaultPlugins).add_plugins(bevy_egui::EguiPlugin::default()).run();
+//! `mps-lab`: the sandbox window (default) or the headless runner (`--no-window`).
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use clap::Parser;
+use mps_lab::app::headless::{HeadlessError, HeadlessOptions, run_headless};
+use mps_lab::case::{CaseFile, DEFAULT_CASE, DEFAULT_CASE_NAME};
+
+/// Interactive MPS sandbox for impact hydrodynamics (wedge water entry).
+#[derive(Parser, Debug)]
+#[command(version, about)]
+struct Cli {
+    /// Case file (TOML). Default: the source paper's 45° wedge drop, embedded.
+    #[arg(long)]
+    case: Option<PathBuf>,
+    /// Run headless, as fast as the machine allows, writing probe data.
+    #[arg(long)]
+    no_window: bool,
+    /// Output folder for `probes.csv`, `summary.json` and VTK snapshots (headless).
+    #[arg(long, default_value = "out")]
+    out: PathBuf,
+    /// Simulated end time, s (overrides `case.end_time`).
+    #[arg(long)]
+    until: Option<f64>,
+    /// Override a case value: `--set solver.courant=0.1` (repeatable).
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    set: Vec<String>,
+    /// Write VTK particle snapshots every this many simulated seconds (headless).
+    #[arg(long)]
+    vtk_interval: Option<f64>,
+    /// No progress bar on stderr.
+    #[arg(long)]
+    quiet: bool,
+}
+
+fn load_case(cli: &Cli) -> Result<(CaseFile, String), String> {
+    let mut overrides = cli.set.clone();
+    if let Some(t) = cli.until {
+        overrides.push(format!("case.end_time={t}"));
+    }
+    match &cli.case {
+        Some(path) => {
+            let case = CaseFile::load(path, &overrides).map_err(|e| e.to_string())?;
+            Ok((case, path.display().to_string()))
+        }
+        None => {
+            let case = CaseFile::parse(DEFAULT_CASE, DEFAULT_CASE_NAME, &overrides)
+                .map_err(|e| e.to_string())?;
+            Ok((case, DEFAULT_CASE_NAME.to_string()))
+        }
+    }
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let (case, source) = match load_case(&cli) {
+        Ok(c) => c,
+        Err(e) => {
+            eprintln!("error: {e}");
+            return ExitCode::from(2);
+        }
+    };
+    if cli.no_window {
+        let options = HeadlessOptions {
+            case,
+            source,
+            out_dir: cli.out.clone(),
+            progress: !cli.quiet,
+            vtk_interval: cli.vtk_interval,
+        };
+        return match run_headless(options) {
+            Ok(summary) => {
+                if !cli.quiet {
+                    eprintln!(
+                        "completed {} steps, t = {:.4} s in {:.2} s wall; wrote {}",
+                        summary.steps,
+                        summary.simulated_time,
+                        summary.wall_time,
+                        cli.out.display()
+                    );
+                }
+                ExitCode::SUCCESS
+            }
+            Err(HeadlessError::Failed { reason, .. }) => {
+                eprintln!(
+                    "error: simulation failed: {reason} (probes.csv and summary.json keep what was computed)"
+                );
+                ExitCode::from(1)
+            }
+            Err(HeadlessError::Start(e)) => {
+                eprintln!("error: {e}");
+                ExitCode::from(2)
+            }
+        };
+    }
+    eprintln!("error: the window is not built yet; use --no-window");
+    ExitCode::from(2)
 }

@@ -5,8 +5,8 @@ use glam::DVec2;
 use super::{CaseError, CaseFile, MotionType, ProbeType};
 use crate::mps::probes::{Probe, ProbeKind};
 use crate::mps::{
-    Aabb, BodyMotion, FluidProperties, ParticleKind, Particles, RigidBody, SimulationSetup, SolverSettings,
-    Wedge,
+    Aabb, BodyMotion, FluidProperties, ParticleKind, Particles, RigidBody, SimulationSetup,
+    SolverSettings, Wedge,
 };
 
 /// A case turned into particles and probes, ready to simulate.
@@ -40,9 +40,16 @@ pub fn build_scene(case: &CaseFile, file: &str) -> Result<Scene, CaseError> {
     let mut particles = Particles::default();
 
     // Fluid blocks, minus what the wedge occupies.
-    let water_level = case.fluid_blocks.iter().map(|b| b.y_max).fold(0.0, f64::max);
+    let water_level = case
+        .fluid_blocks
+        .iter()
+        .map(|b| b.y_max)
+        .fold(0.0, f64::max);
     let wedge = case.wedge.as_ref().map(|w| {
-        let geometry = Wedge { deadrise: w.deadrise_deg.to_radians(), breadth: w.breadth };
+        let geometry = Wedge {
+            deadrise: w.deadrise_deg.to_radians(),
+            breadth: w.breadth,
+        };
         let keel = DVec2::new(w.keel_x, water_level + w.drop_height);
         (w, geometry, keel)
     });
@@ -79,11 +86,21 @@ pub fn build_scene(case: &CaseFile, file: &str) -> Result<Scene, CaseError> {
 
     // Tank: bottom, left and right walls; layer 0..wall_layers is wall, the rest dummy.
     let kind_of_layer = |layer: i64| {
-        if layer < tank.wall_layers as i64 { ParticleKind::Wall } else { ParticleKind::DummyWall }
+        if layer < tank.wall_layers as i64 {
+            ParticleKind::Wall
+        } else {
+            ParticleKind::DummyWall
+        }
     };
     for k in 0..layers {
         for i in -layers..nx + layers {
-            let horizontal = if i < 0 { -1 - i } else if i >= nx { i - nx } else { -1 };
+            let horizontal = if i < 0 {
+                -1 - i
+            } else if i >= nx {
+                i - nx
+            } else {
+                -1
+            };
             let layer = k.max(horizontal);
             let p = DVec2::new((i as f64 + 0.5) * l0, -(k as f64 + 0.5) * l0);
             particles.push(kind_of_layer(layer), p);
@@ -93,7 +110,10 @@ pub fn build_scene(case: &CaseFile, file: &str) -> Result<Scene, CaseError> {
         for j in 0..ny {
             let y = (j as f64 + 0.5) * l0;
             particles.push(kind_of_layer(k), DVec2::new(-(k as f64 + 0.5) * l0, y));
-            particles.push(kind_of_layer(k), DVec2::new(width + (k as f64 + 0.5) * l0, y));
+            particles.push(
+                kind_of_layer(k),
+                DVec2::new(width + (k as f64 + 0.5) * l0, y),
+            );
         }
     }
 
@@ -109,12 +129,19 @@ pub fn build_scene(case: &CaseFile, file: &str) -> Result<Scene, CaseError> {
         let g = case.fluid.gravity;
         let (motion, velocity) = match w.motion {
             MotionType::FreeFall => {
-                let speed = w
-                    .impact_velocity
-                    .map_or(0.0, |vi| (vi * vi - 2.0 * g * w.drop_height.max(0.0)).max(0.0).sqrt());
-                (BodyMotion::FreeFall { mass_per_metre: w.mass_per_metre.unwrap_or(1.0) }, -speed)
+                let speed = w.impact_velocity.map_or(0.0, |vi| {
+                    (vi * vi - 2.0 * g * w.drop_height.max(0.0)).max(0.0).sqrt()
+                });
+                (
+                    BodyMotion::FreeFall {
+                        mass_per_metre: w.mass_per_metre.unwrap_or(1.0),
+                    },
+                    -speed,
+                )
             }
-            MotionType::ConstantVelocity => (BodyMotion::ConstantVelocity, -w.velocity.unwrap_or(0.0)),
+            MotionType::ConstantVelocity => {
+                (BodyMotion::ConstantVelocity, -w.velocity.unwrap_or(0.0))
+            }
             MotionType::Fixed => (BodyMotion::Fixed, 0.0),
         };
         RigidBody {
@@ -143,19 +170,33 @@ pub fn build_scene(case: &CaseFile, file: &str) -> Result<Scene, CaseError> {
             kind: match p.kind {
                 ProbeType::Pressure => {
                     let [x, y] = p.position.unwrap_or_default();
-                    ProbeKind::Pressure { position: DVec2::new(x, y) }
+                    ProbeKind::Pressure {
+                        position: DVec2::new(x, y),
+                    }
                 }
                 ProbeType::SurgeFront => ProbeKind::SurgeFront { wall_x: 0.0 },
-                ProbeType::WaterHeight => ProbeKind::WaterHeight { x: p.x.unwrap_or_default(), floor_y: 0.0 },
+                ProbeType::WaterHeight => ProbeKind::WaterHeight {
+                    x: p.x.unwrap_or_default(),
+                    floor_y: 0.0,
+                },
             },
         })
         .collect();
     if let Some(w) = &case.wedge {
         for (i, d) in w.probe_distances.iter().enumerate() {
-            probes.push(Probe { name: format!("P{}", i + 1), kind: ProbeKind::BodyPressure { distance: *d } });
+            probes.push(Probe {
+                name: format!("P{}", i + 1),
+                kind: ProbeKind::BodyPressure { distance: *d },
+            });
         }
-        probes.push(Probe { name: "wedge".into(), kind: ProbeKind::BodyMotion });
-        probes.push(Probe { name: "wetted_half_width".into(), kind: ProbeKind::WettedHalfWidth });
+        probes.push(Probe {
+            name: "wedge".into(),
+            kind: ProbeKind::BodyMotion,
+        });
+        probes.push(Probe {
+            name: "wetted_half_width".into(),
+            kind: ProbeKind::WettedHalfWidth,
+        });
     }
 
     let settings = SolverSettings {
@@ -182,7 +223,14 @@ pub fn build_scene(case: &CaseFile, file: &str) -> Result<Scene, CaseError> {
     };
     Ok(Scene {
         case: case.clone(),
-        setup: SimulationSetup { l0, fluid, settings, particles, body, domain },
+        setup: SimulationSetup {
+            l0,
+            fluid,
+            settings,
+            particles,
+            body,
+            domain,
+        },
         probes,
         water_level,
     })

@@ -130,7 +130,11 @@ pub struct FluidSection {
 
 impl Default for FluidSection {
     fn default() -> Self {
-        Self { density: 1000.0, kinematic_viscosity: 0.0, gravity: 9.81 }
+        Self {
+            density: 1000.0,
+            kinematic_viscosity: 0.0,
+            gravity: 9.81,
+        }
     }
 }
 
@@ -315,23 +319,33 @@ pub struct OutputSection {
 impl CaseFile {
     /// Reads and validates a case file, applying `key=value` overrides.
     pub fn load(path: &std::path::Path, overrides: &[String]) -> Result<Self, CaseError> {
-        let text = std::fs::read_to_string(path)
-            .map_err(|source| CaseError::Read { path: path.display().to_string(), source })?;
+        let text = std::fs::read_to_string(path).map_err(|source| CaseError::Read {
+            path: path.display().to_string(),
+            source,
+        })?;
         Self::parse(&text, &path.display().to_string(), overrides)
     }
 
     /// Parses and validates case text; `file` names it in errors.
     pub fn parse(text: &str, file: &str, overrides: &[String]) -> Result<Self, CaseError> {
-        let mut table: toml::Table = text
-            .parse()
-            .map_err(|e: toml::de::Error| CaseError::Syntax { file: file.to_string(), message: e.to_string() })?;
+        let mut table: toml::Table =
+            text.parse()
+                .map_err(|e: toml::de::Error| CaseError::Syntax {
+                    file: file.to_string(),
+                    message: e.to_string(),
+                })?;
         for assignment in overrides {
             apply_override(&mut table, assignment)?;
         }
-        let case: CaseFile = serde_path_to_error::deserialize(toml::Value::Table(table)).map_err(|e| {
-            let key = e.path().to_string();
-            CaseError::Key { file: file.to_string(), key, message: e.into_inner().to_string() }
-        })?;
+        let case: CaseFile =
+            serde_path_to_error::deserialize(toml::Value::Table(table)).map_err(|e| {
+                let key = e.path().to_string();
+                CaseError::Key {
+                    file: file.to_string(),
+                    key,
+                    message: e.into_inner().to_string(),
+                }
+            })?;
         case.validate(file)?;
         Ok(case)
     }
@@ -344,36 +358,141 @@ impl CaseFile {
     /// Checks every value against its physical range.
     pub fn validate(&self, file: &str) -> Result<(), CaseError> {
         let v = Validator { file };
-        v.range("case.end_time", self.case.end_time, Bound::Above(0.0), Bound::AtMost(1000.0))?;
-        v.range("fluid.density", self.fluid.density, Bound::Above(0.0), Bound::AtMost(1e5))?;
-        v.range("fluid.kinematic_viscosity", self.fluid.kinematic_viscosity, Bound::AtLeast(0.0), Bound::AtMost(1.0))?;
-        v.range("fluid.gravity", self.fluid.gravity, Bound::AtLeast(0.0), Bound::AtMost(100.0))?;
+        v.range(
+            "case.end_time",
+            self.case.end_time,
+            Bound::Above(0.0),
+            Bound::AtMost(1000.0),
+        )?;
+        v.range(
+            "fluid.density",
+            self.fluid.density,
+            Bound::Above(0.0),
+            Bound::AtMost(1e5),
+        )?;
+        v.range(
+            "fluid.kinematic_viscosity",
+            self.fluid.kinematic_viscosity,
+            Bound::AtLeast(0.0),
+            Bound::AtMost(1.0),
+        )?;
+        v.range(
+            "fluid.gravity",
+            self.fluid.gravity,
+            Bound::AtLeast(0.0),
+            Bound::AtMost(100.0),
+        )?;
         let s = &self.solver;
         v.range("solver.l0", s.l0, Bound::Above(0.0), Bound::AtMost(1.0))?;
-        v.range("solver.courant", s.courant, Bound::Above(0.0), Bound::AtMost(1.0))?;
-        v.range("solver.max_dt", s.max_dt, Bound::Above(0.0), Bound::AtMost(0.1))?;
-        v.range("solver.radius_number_density", s.radius_number_density, Bound::AtLeast(1.5), Bound::AtMost(5.0))?;
-        v.range("solver.radius_laplacian", s.radius_laplacian, Bound::AtLeast(1.5), Bound::AtMost(6.0))?;
-        v.range("solver.surface_threshold", s.surface_threshold, Bound::Above(0.0), Bound::Below(1.0))?;
-        v.range("solver.ppe_tolerance", s.ppe_tolerance, Bound::Above(0.0), Bound::Below(1.0))?;
-        v.range("solver.ppe_max_iterations", s.ppe_max_iterations as f64, Bound::AtLeast(1.0), Bound::AtMost(100_000.0))?;
+        v.range(
+            "solver.courant",
+            s.courant,
+            Bound::Above(0.0),
+            Bound::AtMost(1.0),
+        )?;
+        v.range(
+            "solver.max_dt",
+            s.max_dt,
+            Bound::Above(0.0),
+            Bound::AtMost(0.1),
+        )?;
+        v.range(
+            "solver.radius_number_density",
+            s.radius_number_density,
+            Bound::AtLeast(1.5),
+            Bound::AtMost(5.0),
+        )?;
+        v.range(
+            "solver.radius_laplacian",
+            s.radius_laplacian,
+            Bound::AtLeast(1.5),
+            Bound::AtMost(6.0),
+        )?;
+        v.range(
+            "solver.surface_threshold",
+            s.surface_threshold,
+            Bound::Above(0.0),
+            Bound::Below(1.0),
+        )?;
+        v.range(
+            "solver.ppe_tolerance",
+            s.ppe_tolerance,
+            Bound::Above(0.0),
+            Bound::Below(1.0),
+        )?;
+        v.range(
+            "solver.ppe_max_iterations",
+            s.ppe_max_iterations as f64,
+            Bound::AtLeast(1.0),
+            Bound::AtMost(100_000.0),
+        )?;
         v.range(
             "solver.ppe_min_iterations",
             s.ppe_min_iterations as f64,
             Bound::AtLeast(0.0),
             Bound::AtMost(s.ppe_max_iterations as f64),
         )?;
-        v.range("solver.ppe_failure_residual", s.ppe_failure_residual, Bound::AtLeast(s.ppe_tolerance), Bound::AtMost(1.0))?;
-        v.range("solver.collision_distance", s.collision_distance, Bound::AtLeast(0.0), Bound::Below(1.0))?;
-        v.range("solver.restitution", s.restitution, Bound::AtLeast(0.0), Bound::AtMost(1.0))?;
-        v.range("solver.compressibility", s.compressibility, Bound::AtLeast(0.0), Bound::AtMost(1e-6))?;
-        v.range("solver.source_relaxation", s.source_relaxation, Bound::Above(0.0), Bound::AtMost(1.0))?;
-        v.range("solver.threads", s.threads as f64, Bound::AtLeast(0.0), Bound::AtMost(1024.0))?;
+        v.range(
+            "solver.ppe_failure_residual",
+            s.ppe_failure_residual,
+            Bound::AtLeast(s.ppe_tolerance),
+            Bound::AtMost(1.0),
+        )?;
+        v.range(
+            "solver.collision_distance",
+            s.collision_distance,
+            Bound::AtLeast(0.0),
+            Bound::Below(1.0),
+        )?;
+        v.range(
+            "solver.restitution",
+            s.restitution,
+            Bound::AtLeast(0.0),
+            Bound::AtMost(1.0),
+        )?;
+        v.range(
+            "solver.compressibility",
+            s.compressibility,
+            Bound::AtLeast(0.0),
+            Bound::AtMost(1e-6),
+        )?;
+        v.range(
+            "solver.source_relaxation",
+            s.source_relaxation,
+            Bound::Above(0.0),
+            Bound::AtMost(1.0),
+        )?;
+        v.range(
+            "solver.threads",
+            s.threads as f64,
+            Bound::AtLeast(0.0),
+            Bound::AtMost(1024.0),
+        )?;
         let t = &self.tank;
-        v.range("tank.width", t.width, Bound::AtLeast(4.0 * s.l0), Bound::AtMost(100.0))?;
-        v.range("tank.height", t.height, Bound::AtLeast(4.0 * s.l0), Bound::AtMost(100.0))?;
-        v.range("tank.wall_layers", t.wall_layers as f64, Bound::AtLeast(1.0), Bound::AtMost(4.0))?;
-        v.range("tank.dummy_layers", t.dummy_layers as f64, Bound::AtLeast(0.0), Bound::AtMost(8.0))?;
+        v.range(
+            "tank.width",
+            t.width,
+            Bound::AtLeast(4.0 * s.l0),
+            Bound::AtMost(100.0),
+        )?;
+        v.range(
+            "tank.height",
+            t.height,
+            Bound::AtLeast(4.0 * s.l0),
+            Bound::AtMost(100.0),
+        )?;
+        v.range(
+            "tank.wall_layers",
+            t.wall_layers as f64,
+            Bound::AtLeast(1.0),
+            Bound::AtMost(4.0),
+        )?;
+        v.range(
+            "tank.dummy_layers",
+            t.dummy_layers as f64,
+            Bound::AtLeast(0.0),
+            Bound::AtMost(8.0),
+        )?;
         if self.fluid_blocks.is_empty() {
             return Err(CaseError::Geometry {
                 file: file.into(),
@@ -383,20 +502,53 @@ impl CaseFile {
         }
         for (i, b) in self.fluid_blocks.iter().enumerate() {
             let key = |k: &str| format!("fluid_block[{i}].{k}");
-            v.range(&key("x_min"), b.x_min, Bound::AtLeast(0.0), Bound::Below(t.width))?;
-            v.range(&key("x_max"), b.x_max, Bound::AtLeast(b.x_min + s.l0), Bound::AtMost(t.width))?;
-            v.range(&key("y_min"), b.y_min, Bound::AtLeast(0.0), Bound::Below(t.height))?;
-            v.range(&key("y_max"), b.y_max, Bound::AtLeast(b.y_min + s.l0), Bound::AtMost(t.height))?;
+            v.range(
+                &key("x_min"),
+                b.x_min,
+                Bound::AtLeast(0.0),
+                Bound::Below(t.width),
+            )?;
+            v.range(
+                &key("x_max"),
+                b.x_max,
+                Bound::AtLeast(b.x_min + s.l0),
+                Bound::AtMost(t.width),
+            )?;
+            v.range(
+                &key("y_min"),
+                b.y_min,
+                Bound::AtLeast(0.0),
+                Bound::Below(t.height),
+            )?;
+            v.range(
+                &key("y_max"),
+                b.y_max,
+                Bound::AtLeast(b.y_min + s.l0),
+                Bound::AtMost(t.height),
+            )?;
         }
         for (i, p) in self.probes.iter().enumerate() {
             let key = |k: &str| format!("probe[{i}].{k}");
             match p.kind {
                 ProbeType::Pressure => {
                     let Some([x, y]) = p.position else {
-                        return Err(v.missing(&key("position"), "a pressure probe needs position = [x, y] in m"));
+                        return Err(v.missing(
+                            &key("position"),
+                            "a pressure probe needs position = [x, y] in m",
+                        ));
                     };
-                    v.range(&key("position[0]"), x, Bound::AtLeast(0.0), Bound::AtMost(t.width))?;
-                    v.range(&key("position[1]"), y, Bound::AtLeast(0.0), Bound::AtMost(t.height))?;
+                    v.range(
+                        &key("position[0]"),
+                        x,
+                        Bound::AtLeast(0.0),
+                        Bound::AtMost(t.width),
+                    )?;
+                    v.range(
+                        &key("position[1]"),
+                        y,
+                        Bound::AtLeast(0.0),
+                        Bound::AtMost(t.height),
+                    )?;
                 }
                 ProbeType::WaterHeight => {
                     let Some(x) = p.x else {
@@ -408,8 +560,18 @@ impl CaseFile {
             }
         }
         if let Some(w) = &self.wedge {
-            v.range("wedge.deadrise_deg", w.deadrise_deg, Bound::AtLeast(5.0), Bound::AtMost(85.0))?;
-            v.range("wedge.breadth", w.breadth, Bound::AtLeast(4.0 * s.l0), Bound::AtMost(t.width))?;
+            v.range(
+                "wedge.deadrise_deg",
+                w.deadrise_deg,
+                Bound::AtLeast(5.0),
+                Bound::AtMost(85.0),
+            )?;
+            v.range(
+                "wedge.breadth",
+                w.breadth,
+                Bound::AtLeast(4.0 * s.l0),
+                Bound::AtMost(t.width),
+            )?;
             v.range(
                 "wedge.keel_x",
                 w.keel_x,
@@ -417,33 +579,74 @@ impl CaseFile {
                 Bound::AtMost(t.width - 0.5 * w.breadth),
             )?;
             let height = 0.5 * w.breadth * w.deadrise_deg.to_radians().tan();
-            v.range("wedge.drop_height", w.drop_height, Bound::Above(-height), Bound::AtMost(2.0))?;
-            v.range("wedge.interior_layers", w.interior_layers as f64, Bound::AtLeast(0.0), Bound::AtMost(8.0))?;
+            v.range(
+                "wedge.drop_height",
+                w.drop_height,
+                Bound::Above(-height),
+                Bound::AtMost(2.0),
+            )?;
+            v.range(
+                "wedge.interior_layers",
+                w.interior_layers as f64,
+                Bound::AtLeast(0.0),
+                Bound::AtMost(8.0),
+            )?;
             match w.motion {
                 MotionType::FreeFall => {
                     let Some(m) = w.mass_per_metre else {
-                        return Err(v.missing("wedge.mass_per_metre", "free_fall needs the falling mass per metre of span, kg/m"));
+                        return Err(v.missing(
+                            "wedge.mass_per_metre",
+                            "free_fall needs the falling mass per metre of span, kg/m",
+                        ));
                     };
-                    v.range("wedge.mass_per_metre", m, Bound::Above(0.0), Bound::AtMost(1e5))?;
+                    v.range(
+                        "wedge.mass_per_metre",
+                        m,
+                        Bound::Above(0.0),
+                        Bound::AtMost(1e5),
+                    )?;
                     if let Some(vi) = w.impact_velocity {
                         let from_rest = (2.0 * self.fluid.gravity * w.drop_height.max(0.0)).sqrt();
-                        v.range("wedge.impact_velocity", vi, Bound::AtLeast(from_rest), Bound::AtMost(50.0))?;
+                        v.range(
+                            "wedge.impact_velocity",
+                            vi,
+                            Bound::AtLeast(from_rest),
+                            Bound::AtMost(50.0),
+                        )?;
                     }
                 }
                 MotionType::ConstantVelocity => {
                     let Some(speed) = w.velocity else {
-                        return Err(v.missing("wedge.velocity", "constant_velocity needs velocity, the downward entry speed in m/s"));
+                        return Err(v.missing(
+                            "wedge.velocity",
+                            "constant_velocity needs velocity, the downward entry speed in m/s",
+                        ));
                     };
-                    v.range("wedge.velocity", speed, Bound::AtLeast(0.0), Bound::AtMost(50.0))?;
+                    v.range(
+                        "wedge.velocity",
+                        speed,
+                        Bound::AtLeast(0.0),
+                        Bound::AtMost(50.0),
+                    )?;
                 }
                 MotionType::Fixed => {}
             }
             let face = 0.5 * w.breadth / w.deadrise_deg.to_radians().cos();
             for (i, d) in w.probe_distances.iter().enumerate() {
-                v.range(&format!("wedge.probe_distances[{i}]"), *d, Bound::AtLeast(0.0), Bound::AtMost(face))?;
+                v.range(
+                    &format!("wedge.probe_distances[{i}]"),
+                    *d,
+                    Bound::AtLeast(0.0),
+                    Bound::AtMost(face),
+                )?;
             }
         }
-        v.range("output.vtk_interval", self.output.vtk_interval, Bound::AtLeast(0.0), Bound::AtMost(1000.0))?;
+        v.range(
+            "output.vtk_interval",
+            self.output.vtk_interval,
+            Bound::AtLeast(0.0),
+            Bound::AtMost(1000.0),
+        )?;
         Ok(())
     }
 }
@@ -495,11 +698,19 @@ impl Validator<'_> {
     }
 
     fn missing(&self, key: &str, message: &str) -> CaseError {
-        CaseError::Key { file: self.file.into(), key: key.into(), message: format!("missing: {message}") }
+        CaseError::Key {
+            file: self.file.into(),
+            key: key.into(),
+            message: format!("missing: {message}"),
+        }
     }
 }
 
 fn fmt_num(x: f64) -> String {
     let r = (x * 1e6).round() / 1e6;
-    if r != 0.0 && (r.abs() < 1e-3 || r.abs() >= 1e6) { format!("{x:e}") } else { format!("{r}") }
+    if r != 0.0 && (r.abs() < 1e-3 || r.abs() >= 1e6) {
+        format!("{x:e}")
+    } else {
+        format!("{r}")
+    }
 }

@@ -6,7 +6,10 @@ use super::CaseError;
 /// `probe.0.x` for the first `[[probe]]`) to a value written as TOML
 /// (`0.1`, `true`, `"free_fall"`, `[0.5, 0.0]`); a bare word is taken as a string.
 pub fn apply_override(table: &mut toml::Table, assignment: &str) -> Result<(), CaseError> {
-    let fail = |message: String| CaseError::Override { assignment: assignment.to_string(), message };
+    let fail = |message: String| CaseError::Override {
+        assignment: assignment.to_string(),
+        message,
+    };
     let Some((key, raw)) = assignment.split_once('=') else {
         return Err(fail("expected key=value, e.g. solver.courant=0.1".into()));
     };
@@ -16,14 +19,18 @@ pub fn apply_override(table: &mut toml::Table, assignment: &str) -> Result<(), C
         return Err(fail("the key is empty".into()));
     }
     let value = match format!("v = {raw}").parse::<toml::Table>() {
-        Ok(mut t) => t.remove("v").unwrap_or(toml::Value::String(raw.to_string())),
+        Ok(mut t) => t
+            .remove("v")
+            .unwrap_or(toml::Value::String(raw.to_string())),
         Err(_) => toml::Value::String(raw.to_string()),
     };
     let parts: Vec<&str> = key.split('.').collect();
     let (last, path) = parts.split_last().expect("split yields at least one part");
     let mut current = table;
     for (depth, part) in path.iter().enumerate() {
-        let next_is_index = parts.get(depth + 1).is_some_and(|p| p.parse::<usize>().is_ok());
+        let next_is_index = parts
+            .get(depth + 1)
+            .is_some_and(|p| p.parse::<usize>().is_ok());
         let entry = current
             .entry(part.to_string())
             .or_insert_with(|| toml::Value::Table(toml::Table::new()));
@@ -39,8 +46,14 @@ pub fn apply_override(table: &mut toml::Table, assignment: &str) -> Result<(), C
     Ok(())
 }
 
-fn set_in_array(items: &mut [toml::Value], rest: &[&str], value: toml::Value) -> Result<(), String> {
-    let index: usize = rest[0].parse().map_err(|_| format!("`{}` is not an index", rest[0]))?;
+fn set_in_array(
+    items: &mut [toml::Value],
+    rest: &[&str],
+    value: toml::Value,
+) -> Result<(), String> {
+    let index: usize = rest[0]
+        .parse()
+        .map_err(|_| format!("`{}` is not an index", rest[0]))?;
     let len = items.len();
     let item = items
         .get_mut(index)
@@ -65,7 +78,9 @@ mod tests {
 
     #[test]
     fn sets_nested_keys_and_array_entries() {
-        let mut t: toml::Table = "[solver]\nl0 = 0.01\n[[probe]]\nname = \"a\"\nx = 1.0\n".parse().unwrap();
+        let mut t: toml::Table = "[solver]\nl0 = 0.01\n[[probe]]\nname = \"a\"\nx = 1.0\n"
+            .parse()
+            .unwrap();
         apply_override(&mut t, "solver.courant=0.1").unwrap();
         apply_override(&mut t, "probe.0.x = 2.5").unwrap();
         apply_override(&mut t, "wedge.motion=fixed").unwrap();

@@ -83,7 +83,11 @@ impl Wedge {
         let left_normal = DVec2::new(-sin_b, -cos_b);
         let top_normal = DVec2::Y;
         let mut shape = BodyShape {
-            outline: vec![DVec2::ZERO, DVec2::new(half, height), DVec2::new(-half, height)],
+            outline: vec![
+                DVec2::ZERO,
+                DVec2::new(half, height),
+                DVec2::new(-half, height),
+            ],
             ..BodyShape::default()
         };
         let mut face_of = Vec::new();
@@ -110,7 +114,9 @@ impl Wedge {
                     };
                     face_of.push(Some(face));
                     shape.kinds.push(ParticleKind::BodySurface);
-                    shape.normals.push([right_normal, left_normal, top_normal][face]);
+                    shape
+                        .normals
+                        .push([right_normal, left_normal, top_normal][face]);
                 } else {
                     face_of.push(None);
                     shape.kinds.push(ParticleKind::BodyInterior);
@@ -182,7 +188,10 @@ mod tests {
     #[test]
     fn wedge_particles_have_no_duplicates_and_a_single_keel() {
         for deg in [5.0f64, 30.0, 45.0, 60.0, 85.0] {
-            let w = Wedge { deadrise: deg.to_radians(), breadth: 0.3 };
+            let w = Wedge {
+                deadrise: deg.to_radians(),
+                breadth: 0.3,
+            };
             let shape = w.particles(0.01, 2);
             let mut keys: Vec<(i64, i64)> = shape
                 .offsets
@@ -194,14 +203,20 @@ mod tests {
             keys.dedup();
             assert_eq!(keys.len(), n, "{deg}°: overlapping particles");
             let lowest: Vec<_> = shape.offsets.iter().filter(|p| p.y < 0.01).collect();
-            assert!(lowest.iter().any(|p| p.x == 0.0), "{deg}°: keel particle missing");
+            assert!(
+                lowest.iter().any(|p| p.x == 0.0),
+                "{deg}°: keel particle missing"
+            );
             assert!(shape.kinds.contains(&ParticleKind::BodySurface));
         }
     }
 
     #[test]
     fn face_lengths_sum_to_the_perimeter() {
-        let w = Wedge { deadrise: 30f64.to_radians(), breadth: 0.4 };
+        let w = Wedge {
+            deadrise: 30f64.to_radians(),
+            breadth: 0.4,
+        };
         let shape = w.particles(0.01, 2);
         let total: f64 = shape.face_lengths.iter().sum();
         let perimeter = 2.0 * w.face_length() + w.breadth;

@@ -103,8 +103,8 @@ mod tests {
         let expected_n0 = 4.0 * 1.1 + 4.0 * (2.1 / s2 - 1.0) + 4.0 * 0.05;
         assert!((c.n0 - expected_n0).abs() < 1e-12, "n0 = {}", c.n0);
         assert_eq!(c.neighbour_count, 12);
-        let expected_lambda = l0 * l0 * (4.0 * 1.1 + 4.0 * 2.0 * (2.1 / s2 - 1.0) + 4.0 * 4.0 * 0.05)
-            / expected_n0;
+        let expected_lambda =
+            l0 * l0 * (4.0 * 1.1 + 4.0 * 2.0 * (2.1 / s2 - 1.0) + 4.0 * 4.0 * 0.05) / expected_n0;
         assert!((c.lambda - expected_lambda).abs() < 1e-18);
     }
 

@@ -16,4 +16,6 @@ pub use body::{BodyMotion, BodyShape, RigidBody, Wedge};
 pub use kernel::{KernelConstants, LatticeConstants, weight};
 pub use neighbours::{Aabb, CellGrid, NeighbourList};
 pub use particles::{ParticleKind, Particles, PressureCondition};
-pub use simulation::{FluidProperties, PhaseTimes, SimError, Simulation, SimulationSetup, SolverSettings, StepStats};
+pub use simulation::{
+    FluidProperties, PhaseTimes, SimError, Simulation, SimulationSetup, SolverSettings, StepStats,
+};

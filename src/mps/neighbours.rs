@@ -130,7 +130,13 @@ impl CellGrid {
     /// Calls `visit(j)` for every particle `j != i` within `radius` of
     /// `positions[i]`, in ascending cell order (and ascending index within a cell).
     #[inline]
-    fn for_each_near(&self, positions: &[DVec2], i: usize, radius: f64, mut visit: impl FnMut(u32)) {
+    fn for_each_near(
+        &self,
+        positions: &[DVec2],
+        i: usize,
+        radius: f64,
+        mut visit: impl FnMut(u32),
+    ) {
         let p = positions[i];
         let r2 = radius * radius;
         let (cx, cy) = self.cell_coords(p);
@@ -219,14 +225,19 @@ mod tests {
             z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
             ((z ^ (z >> 31)) >> 11) as f64 / (1u64 << 53) as f64
         };
-        (0..n).map(|_| DVec2::new(next() * size, next() * size)).collect()
+        (0..n)
+            .map(|_| DVec2::new(next() * size, next() * size))
+            .collect()
     }
 
     #[test]
     fn grid_search_equals_brute_force() {
         let positions = cloud(3000, 1.0);
         let radius = 0.04;
-        let domain = Aabb { min: DVec2::ZERO, max: DVec2::splat(1.0) };
+        let domain = Aabb {
+            min: DVec2::ZERO,
+            max: DVec2::splat(1.0),
+        };
         let mut grid = CellGrid::new(domain, radius);
         grid.rebuild(&positions);
         let mut list = NeighbourList::default();
@@ -238,7 +249,10 @@ mod tests {
             assert_eq!(list.of(i), expected.as_slice(), "particle {i}");
             total += expected.len();
         }
-        assert!(total > 10 * positions.len(), "the test cloud must have neighbours");
+        assert!(
+            total > 10 * positions.len(),
+            "the test cloud must have neighbours"
+        );
     }
 
     #[test]
@@ -248,7 +262,10 @@ mod tests {
         let positions: Vec<DVec2> = (0..40)
             .flat_map(|i| (0..30).map(move |j| DVec2::new(i as f64 * l0, j as f64 * l0)))
             .collect();
-        let domain = Aabb { min: DVec2::ZERO, max: DVec2::new(0.4, 0.3) };
+        let domain = Aabb {
+            min: DVec2::ZERO,
+            max: DVec2::new(0.4, 0.3),
+        };
         let mut grid = CellGrid::new(domain, 4.0 * l0);
         grid.rebuild(&positions);
         let mut list = NeighbourList::default();

@@ -46,7 +46,9 @@ pub fn gradient_at(
     constants: &LatticeConstants,
     counts: impl Fn(usize) -> bool,
 ) -> DVec2 {
-    gradient_with_reference(i, values[i], positions, values, neighbours, constants, counts)
+    gradient_with_reference(
+        i, values[i], positions, values, neighbours, constants, counts,
+    )
 }
 
 /// Eq. 8 with `φ_i` replaced by `reference` (Koshizuka's stabilised form
@@ -128,7 +130,10 @@ mod tests {
     }
 
     fn neighbours_of(positions: &[DVec2], radius: f64) -> NeighbourList {
-        let domain = Aabb { min: DVec2::splat(-0.1), max: DVec2::splat(1.0) };
+        let domain = Aabb {
+            min: DVec2::splat(-0.1),
+            max: DVec2::splat(1.0),
+        };
         let mut grid = CellGrid::new(domain, radius);
         grid.rebuild(positions);
         let mut list = NeighbourList::default();
@@ -168,7 +173,10 @@ mod tests {
         let values: Vec<f64> = positions.iter().map(|p| 2.0 + slope.dot(*p)).collect();
         for i in interior(&positions, 3.0 * l0, 0.29) {
             let g = gradient_at(i, &positions, &values, &list, &c, |_| true);
-            assert!((g - slope).length() < 1e-9 * slope.length(), "{g} vs {slope}");
+            assert!(
+                (g - slope).length() < 1e-9 * slope.length(),
+                "{g} vs {slope}"
+            );
         }
     }
 

@@ -141,7 +141,11 @@ impl Iccg {
     ) -> SolveReport {
         let n = a.rows();
         if n == 0 {
-            return SolveReport { iterations: 0, relative_residual: 0.0, converged: true };
+            return SolveReport {
+                iterations: 0,
+                relative_residual: 0.0,
+                converged: true,
+            };
         }
         self.factorise(a);
         self.residual.resize(n, 0.0);
@@ -157,10 +161,19 @@ impl Iccg {
         let b_norm = dot(b, b).sqrt();
         if b_norm == 0.0 {
             x.iter_mut().for_each(|v| *v = 0.0);
-            return SolveReport { iterations: 0, relative_residual: 0.0, converged: true };
+            return SolveReport {
+                iterations: 0,
+                relative_residual: 0.0,
+                converged: true,
+            };
         }
         let mut residual_norm = dot(&self.residual, &self.residual).sqrt();
-        Self::precondition(&self.inverse_pivot, a, &self.residual, &mut self.preconditioned);
+        Self::precondition(
+            &self.inverse_pivot,
+            a,
+            &self.residual,
+            &mut self.preconditioned,
+        );
         self.direction.copy_from_slice(&self.preconditioned);
         let mut rz = dot(&self.residual, &self.preconditioned);
         let mut iterations = 0;
@@ -182,7 +195,12 @@ impl Iccg {
                 .for_each(|(ri, api)| *ri -= alpha * api);
             residual_norm = dot(&self.residual, &self.residual).sqrt();
             iterations += 1;
-            Self::precondition(&self.inverse_pivot, a, &self.residual, &mut self.preconditioned);
+            Self::precondition(
+                &self.inverse_pivot,
+                a,
+                &self.residual,
+                &mut self.preconditioned,
+            );
             let rz_next = dot(&self.residual, &self.preconditioned);
             let beta = rz_next / rz;
             rz = rz_next;
@@ -245,10 +263,18 @@ mod tests {
         let mut b = vec![0.0; n];
         a.multiply(&exact, &mut b);
         let mut x = vec![0.0; n];
-        let limits = SolverLimits { tolerance: 1e-10, min_iterations: 0, max_iterations: 500 };
+        let limits = SolverLimits {
+            tolerance: 1e-10,
+            min_iterations: 0,
+            max_iterations: 500,
+        };
         let report = Iccg::default().solve(&a, &b, &mut x, limits);
         assert!(report.converged, "{report:?}");
-        let err = x.iter().zip(&exact).map(|(p, q)| (p - q).abs()).fold(0.0, f64::max);
+        let err = x
+            .iter()
+            .zip(&exact)
+            .map(|(p, q)| (p - q).abs())
+            .fold(0.0, f64::max);
         assert!(err < 1e-7, "max error {err}");
         // The preconditioner must pay for itself against plain CG's ~ 2·40 iterations.
         assert!(report.iterations < 60, "{} iterations", report.iterations);
@@ -262,7 +288,11 @@ mod tests {
         let mut b = vec![0.0; n];
         a.multiply(&exact, &mut b);
         let mut x = exact.clone();
-        let limits = SolverLimits { tolerance: 1e-6, min_iterations: 0, max_iterations: 100 };
+        let limits = SolverLimits {
+            tolerance: 1e-6,
+            min_iterations: 0,
+            max_iterations: 100,
+        };
         let report = Iccg::default().solve(&a, &b, &mut x, limits);
         assert_eq!(report.iterations, 0);
         assert!(report.converged);

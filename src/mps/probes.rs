@@ -82,7 +82,9 @@ impl Probe {
             }
             ProbeKind::BodyPressure { distance } => {
                 let value = sim.body().map_or(0.0, |b| {
-                    point_pressure(sim, b.right_face_point(distance), |k| k == ParticleKind::BodySurface)
+                    point_pressure(sim, b.right_face_point(distance), |k| {
+                        k == ParticleKind::BodySurface
+                    })
                 });
                 out.push(value);
             }
@@ -98,7 +100,11 @@ impl Probe {
 }
 
 /// Weighted pressure around `point` over the particles whose kind passes `counts`.
-pub fn point_pressure(sim: &Simulation, point: DVec2, counts: impl Fn(ParticleKind) -> bool) -> f64 {
+pub fn point_pressure(
+    sim: &Simulation,
+    point: DVec2,
+    counts: impl Fn(ParticleKind) -> bool,
+) -> f64 {
     let p = sim.particles();
     let radius = sim.constants().number_density.radius;
     let mut weight_sum = 0.0;
@@ -111,11 +117,19 @@ pub fn point_pressure(sim: &Simulation, point: DVec2, counts: impl Fn(ParticleKi
         if r < radius {
             let w = (1.0 - r / radius).powi(2);
             weight_sum += w;
-            let value = if p.condition[i] == PressureCondition::Interior { p.pressure[i] } else { 0.0 };
+            let value = if p.condition[i] == PressureCondition::Interior {
+                p.pressure[i]
+            } else {
+                0.0
+            };
             sum += w * value;
         }
     }
-    if weight_sum > 0.0 { sum / weight_sum } else { 0.0 }
+    if weight_sum > 0.0 {
+        sum / weight_sum
+    } else {
+        0.0
+    }
 }
 
 /// `max x + l0/2` over fluid particles, m.

@@ -221,11 +221,14 @@ impl Simulation {
             setup.settings.radius_number_density * l0,
             setup.settings.radius_laplacian * l0,
         );
-        let mut builder = rayon::ThreadPoolBuilder::new().thread_name(|i| format!("mps-solver-{i}"));
+        let mut builder =
+            rayon::ThreadPoolBuilder::new().thread_name(|i| format!("mps-solver-{i}"));
         if setup.settings.threads > 0 {
             builder = builder.num_threads(setup.settings.threads);
         }
-        let pool = builder.build().map_err(|e| SimError::ThreadPool(e.to_string()))?;
+        let pool = builder
+            .build()
+            .map_err(|e| SimError::ThreadPool(e.to_string()))?;
         let grid = CellGrid::new(setup.domain, constants.max_radius());
         let n = setup.particles.len();
         let mut sim = Self {
@@ -311,7 +314,9 @@ impl Simulation {
     pub fn next_dt(&self) -> f64 {
         let speed = self.max_speed();
         if speed > 0.0 {
-            self.settings.max_dt.min(self.settings.courant * self.l0 / speed)
+            self.settings
+                .max_dt
+                .min(self.settings.courant * self.l0 / speed)
         } else {
             self.settings.max_dt
         }
@@ -349,10 +354,18 @@ impl Simulation {
         for i in 0..p.len() {
             let x = p.position[i];
             if !x.is_finite() {
-                return Err(SimError::NotFinite { what: "position", index: i, time: self.time });
+                return Err(SimError::NotFinite {
+                    what: "position",
+                    index: i,
+                    time: self.time,
+                });
             }
             if !p.velocity[i].is_finite() {
-                return Err(SimError::NotFinite { what: "velocity", index: i, time: self.time });
+                return Err(SimError::NotFinite {
+                    what: "velocity",
+                    index: i,
+                    time: self.time,
+                });
             }
             if !self.domain.contains(x) {
                 return Err(SimError::LeftDomain {
@@ -369,8 +382,11 @@ impl Simulation {
 
     fn rebuild_neighbours(&mut self) {
         self.grid.rebuild(&self.particles.position);
-        self.grid
-            .neighbour_list(&self.particles.position, self.constants.max_radius(), &mut self.neighbours);
+        self.grid.neighbour_list(
+            &self.particles.position,
+            self.constants.max_radius(),
+            &mut self.neighbours,
+        );
     }
 
     /// Advances the simulation by one time step.
@@ -430,7 +446,9 @@ impl Simulation {
             min_iterations: self.settings.ppe_min_iterations,
             max_iterations: self.settings.ppe_max_iterations,
         };
-        let report = self.iccg.solve(&self.matrix, &self.rhs, &mut self.solution, limits);
+        let report = self
+            .iccg
+            .solve(&self.matrix, &self.rhs, &mut self.solution, limits);
         phases.ppe_solve += t.elapsed();
         if !(report.relative_residual <= self.settings.ppe_failure_residual) {
             return Err(SimError::PressureSolve {
@@ -469,13 +487,16 @@ impl Simulation {
         let p = &self.particles;
         let list = &self.neighbours;
         let c = &self.constants.laplacian;
-        self.scratch_vectors.par_iter_mut().enumerate().for_each(|(i, a)| {
-            *a = if p.kind[i] == ParticleKind::Fluid {
-                vector_laplacian_at(i, &p.position, &p.velocity, list, c) * nu
-            } else {
-                DVec2::ZERO
-            };
-        });
+        self.scratch_vectors
+            .par_iter_mut()
+            .enumerate()
+            .for_each(|(i, a)| {
+                *a = if p.kind[i] == ParticleKind::Fluid {
+                    vector_laplacian_at(i, &p.position, &p.velocity, list, c) * nu
+                } else {
+                    DVec2::ZERO
+                };
+            });
     }
 
     fn predict(&mut self, dt: f64) {
@@ -508,28 +529,35 @@ impl Simulation {
         let e = self.settings.restitution;
         let p = &self.particles;
         let list = &self.neighbours;
-        self.scratch_vectors.par_iter_mut().enumerate().for_each(|(i, dv)| {
-            *dv = DVec2::ZERO;
-            if p.kind[i] != ParticleKind::Fluid {
-                return;
-            }
-            let xi = p.position[i];
-            let vi = p.velocity[i];
-            for &j in list.of(i) {
-                let j = j as usize;
-                let r = p.position[j] - xi;
-                let r2 = r.length_squared();
-                if r2 >= d2 || r2 == 0.0 {
-                    continue;
+        self.scratch_vectors
+            .par_iter_mut()
+            .enumerate()
+            .for_each(|(i, dv)| {
+                *dv = DVec2::ZERO;
+                if p.kind[i] != ParticleKind::Fluid {
+                    return;
                 }
-                let unit = r / r2.sqrt();
-                let approach = (vi - p.velocity[j]).dot(unit);
-                if approach > 0.0 {
-                    let share = if p.kind[j] == ParticleKind::Fluid { 0.5 } else { 1.0 };
-                    *dv -= unit * (share * (1.0 + e) * approach);
+                let xi = p.position[i];
+                let vi = p.velocity[i];
+                for &j in list.of(i) {
+                    let j = j as usize;
+                    let r = p.position[j] - xi;
+                    let r2 = r.length_squared();
+                    if r2 >= d2 || r2 == 0.0 {
+                        continue;
+                    }
+                    let unit = r / r2.sqrt();
+                    let approach = (vi - p.velocity[j]).dot(unit);
+                    if approach > 0.0 {
+                        let share = if p.kind[j] == ParticleKind::Fluid {
+                            0.5
+                        } else {
+                            1.0
+                        };
+                        *dv -= unit * (share * (1.0 + e) * approach);
+                    }
                 }
-            }
-        });
+            });
         let dv = &self.scratch_vectors;
         let p = &mut self.particles;
         p.velocity
@@ -750,23 +778,27 @@ impl Simulation {
         let c = self.constants.number_density;
         let p = &self.particles;
         let list = &self.neighbours;
-        self.scratch_vectors.par_iter_mut().enumerate().for_each(|(i, du)| {
-            *du = DVec2::ZERO;
-            if p.kind[i] != ParticleKind::Fluid {
-                return;
-            }
-            let xi = p.position[i];
-            let counts = |j: usize| p.kind[j].in_pressure_equation();
-            let mut minimum = p.pressure[i];
-            for &j in list.of(i) {
-                let j = j as usize;
-                if counts(j) && (p.position[j] - xi).length_squared() < c.radius * c.radius {
-                    minimum = minimum.min(p.pressure[j]);
+        self.scratch_vectors
+            .par_iter_mut()
+            .enumerate()
+            .for_each(|(i, du)| {
+                *du = DVec2::ZERO;
+                if p.kind[i] != ParticleKind::Fluid {
+                    return;
                 }
-            }
-            let grad = gradient_with_reference(i, minimum, &p.position, &p.pressure, list, &c, counts);
-            *du = -grad * factor;
-        });
+                let xi = p.position[i];
+                let counts = |j: usize| p.kind[j].in_pressure_equation();
+                let mut minimum = p.pressure[i];
+                for &j in list.of(i) {
+                    let j = j as usize;
+                    if counts(j) && (p.position[j] - xi).length_squared() < c.radius * c.radius {
+                        minimum = minimum.min(p.pressure[j]);
+                    }
+                }
+                let grad =
+                    gradient_with_reference(i, minimum, &p.position, &p.pressure, list, &c, counts);
+                *du = -grad * factor;
+            });
         let du = &self.scratch_vectors;
         let p = &mut self.particles;
         p.velocity

@@ -1,0 +1,125 @@
+//! `--no-window`: the simulation plugin under `MinimalPlugins`, stepped as
+//! fast as the machine allows, writing `probes.csv` (streamed) and
+//! `summary.json` (at the end).
+
+use std::io::Write;
+use std::path::PathBuf;
+use std::time::Instant;
+
+use bevy::prelude::*;
+
+use super::{MpsPlugin, Pacing, SimRun, SimStatus};
+use crate::case::CaseFile;
+use crate::run::{Run, RunError, Summary};
+
+/// What a headless run needs.
+#[derive(Clone, Debug)]
+pub struct HeadlessOptions {
+    /// The validated case.
+    pub case: CaseFile,
+    /// Where it came from (for messages and the summary).
+    pub source: String,
+    /// Output folder (created if missing).
+    pub out_dir: PathBuf,
+    /// Draw a progress bar on stderr.
+    pub progress: bool,
+    /// VTK snapshot interval, s (`None`: the case's `output.vtk_interval`).
+    pub vtk_interval: Option<f64>,
+}
+
+/// How a headless run ended.
+#[derive(Debug, thiserror::Error)]
+pub enum HeadlessError {
+    /// It could not start (bad case, output folder not writable).
+    #[error(transparent)]
+    Start(#[from] RunError),
+    /// It started and failed; the summary was written with the reason.
+    #[error("{reason}")]
+    Failed {
+        /// One-line reason.
+        reason: String,
+        /// The summary as written.
+        summary: Box<Summary>,
+    },
+}
+
+/// Runs a case to its end time without a window.
+pub fn run_headless(options: HeadlessOptions) -> Result<Summary, HeadlessError> {
+    let out = &options.out_dir;
+    std::fs::create_dir_all(out).map_err(|source| RunError::Output {
+        path: out.clone(),
+        source,
+    })?;
+    let mut run = Run::new(options.case.clone(), &options.source)?;
+    run.stream_csv(&out.join("probes.csv"))?;
+    let interval = options
+        .vtk_interval
+        .unwrap_or(options.case.output.vtk_interval);
+    if interval > 0.0 {
+        run.write_vtk_to(&out.join("vtk"), interval)?;
+    }
+    let end_time = options.case.case.end_time;
+
+    let mut app = App::new();
+    app.add_plugins(MinimalPlugins)
+        .insert_resource(SimRun(run))
+        .add_plugins(MpsPlugin {
+            pacing: Pacing::Unpaced,
+        });
+    app.finish();
+    app.cleanup();
+
+    let started = Instant::now();
+    let mut last_draw = Instant::now();
+    loop {
+        app.update();
+        let status = app.world().resource::<SimStatus>();
+        let (failed, finished, error) = (status.failed, status.finished, status.error.clone());
+        let run = &app.world().resource::<SimRun>().0;
+        if options.progress && (last_draw.elapsed().as_millis() >= 200 || finished || failed) {
+            last_draw = Instant::now();
+            draw_progress(run, end_time, started);
+        }
+        if failed || finished {
+            if options.progress {
+                eprintln!();
+            }
+            let status = match &error {
+                Some(e) if failed => format!("failed: {e}"),
+                _ => "completed".to_string(),
+            };
+            let summary = run.summary(&status);
+            summary.write(&out.join("summary.json"))?;
+            return match error {
+                Some(reason) if failed => Err(HeadlessError::Failed {
+                    reason,
+                    summary: Box::new(summary),
+                }),
+                _ => Ok(summary),
+            };
+        }
+    }
+}
+
+fn draw_progress(run: &Run, end_time: f64, started: Instant) {
+    let t = run.sim().time();
+    let fraction = (t / end_time).clamp(0.0, 1.0);
+    let width = 30;
+    let filled = (fraction * width as f64).round() as usize;
+    let steps = run.sim().steps().max(1);
+    let per_step = run.stepping_time().as_secs_f64() * 1e3 / steps as f64;
+    let mut err = std::io::stderr().lock();
+    let _ = write!(
+        err,
+        "\r[{}{}] {:5.1}%  t = {:.4}/{:.4} s  steps {}  {:.2} ms/step  wall {:.1} s ",
+        "#".repeat(filled),
+        " ".repeat(width - filled),
+        fraction * 100.0,
+        t,
+        end_time,
+        steps,
+        per_step,
+        started.elapsed().as_secs_f64()
+    );
+    let _ = err.flush();
+}

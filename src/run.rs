@@ -1,0 +1,467 @@
+//! A run: a simulation with its probes, their history, the streamed CSV
+//! file and the end-of-run summary. No Bevy here; the plugin and the
+//! headless runner both drive a [`Run`].
+
+use std::fs::File;
+use std::io::{BufWriter, Write};
+use std::path::{Path, PathBuf};
+use std::time::{Duration, Instant};
+
+use serde::Serialize;
+
+use crate::case::{CaseError, CaseFile, build_scene};
+use crate::mps::probes::Probe;
+use crate::mps::{ParticleKind, SimError, Simulation, StepStats};
+use crate::vtk;
+
+/// Why a run could not start or go on.
+#[derive(Debug, thiserror::Error)]
+pub enum RunError {
+    /// The case is invalid.
+    #[error(transparent)]
+    Case(#[from] CaseError),
+    /// The simulation failed.
+    #[error(transparent)]
+    Simulation(#[from] SimError),
+    /// An output file could not be written.
+    #[error("cannot write {path}: {source}")]
+    Output {
+        /// The file.
+        path: PathBuf,
+        /// I/O error.
+        source: std::io::Error,
+    },
+}
+
+/// Probe values of every step so far: `rows[k][0]` is the time, then one
+/// value per column.
+#[derive(Clone, Debug, Default)]
+pub struct ProbeHistory {
+    /// Column names, `t[s]` first, SI units in brackets.
+    pub columns: Vec<String>,
+    /// One row per sample.
+    pub rows: Vec<Vec<f64>>,
+}
+
+impl ProbeHistory {
+    /// Index of the column whose name starts with `prefix`.
+    pub fn column(&self, prefix: &str) -> Option<usize> {
+        self.columns.iter().position(|c| c.starts_with(prefix))
+    }
+
+    /// Writes the header and every row as CSV.
+    pub fn write_csv(&self, out: &mut impl Write) -> std::io::Result<()> {
+        writeln!(out, "{}", self.columns.join(","))?;
+        for row in &self.rows {
+            write_row(out, row)?;
+        }
+        Ok(())
+    }
+
+    /// Writes the history as a CSV file.
+    pub fn export_csv(&self, path: &Path) -> Result<(), RunError> {
+        let io = |source| RunError::Output {
+            path: path.to_path_buf(),
+            source,
+        };
+        let mut out = BufWriter::new(File::create(path).map_err(io)?);
+        self.write_csv(&mut out).map_err(io)?;
+        out.flush().map_err(io)
+    }
+}
+
+fn write_row(out: &mut impl Write, row: &[f64]) -> std::io::Result<()> {
+    let mut first = true;
+    for v in row {
+        if !first {
+            out.write_all(b",")?;
+        }
+        first = false;
+        write!(out, "{v:.9e}")?;
+    }
+    out.write_all(b"\n")
+}
+
+/// Extremes of one probe column over the run.
+#[derive(Clone, Debug, Serialize, PartialEq)]
+pub struct ProbeExtremes {
+    /// Column name.
+    pub column: String,
+    /// Smallest value.
+    pub min: f64,
+    /// Largest value.
+    pub max: f64,
+    /// Time of the largest value, s.
+    pub time_of_max: f64,
+}
+
+/// Pressure-solve statistics over the run.
+#[derive(Clone, Debug, Default, Serialize, PartialEq)]
+pub struct PpeSummary {
+    /// Mean iterations per step.
+    pub mean_iterations: f64,
+    /// Most iterations in one step.
+    pub max_iterations: usize,
+    /// Largest final relative residual.
+    pub max_residual: f64,
+    /// Steps that ended at the iteration limit above the tolerance.
+    pub unconverged_steps: u64,
+}
+
+/// Wedge figures over the run (free fall and constant velocity).
+#[derive(Clone, Debug, Serialize, PartialEq)]
+pub struct WedgeSummary {
+    /// Downward speed when the keel reached the still-water level, m/s (null if it did not).
+    pub impact_velocity: Option<f64>,
+    /// Time the keel reached the still-water level, s.
+    pub impact_time: Option<f64>,
+    /// Smallest downward speed after impact, m/s.
+    pub min_velocity_after_impact: Option<f64>,
+    /// Largest vertical fluid force, N/m.
+    pub max_force: f64,
+}
+
+/// Particle counts by kind.
+#[derive(Clone, Debug, Serialize, PartialEq)]
+pub struct ParticleCounts {
+    /// Fluid particles.
+    pub fluid: usize,
+    /// Wall particles.
+    pub wall: usize,
+    /// Dummy wall particles.
+    pub dummy_wall: usize,
+    /// Body particles (surface and interior).
+    pub body: usize,
+}
+
+/// `summary.json`.
+#[derive(Clone, Debug, Serialize)]
+pub struct Summary {
+    /// Case name.
+    pub case: String,
+    /// Where the case came from.
+    pub case_source: String,
+    /// `completed`, or `failed: <reason>`, or `interrupted`.
+    pub status: String,
+    /// Steps done.
+    pub steps: u64,
+    /// Simulated time reached, s.
+    pub simulated_time: f64,
+    /// Wall time of the stepping, s.
+    pub wall_time: f64,
+    /// Solver threads.
+    pub threads: usize,
+    /// Particle counts.
+    pub particles: ParticleCounts,
+    /// Per-probe extremes.
+    pub probes: Vec<ProbeExtremes>,
+    /// Pressure-solve statistics.
+    pub ppe: PpeSummary,
+    /// Wedge figures, if the case has a wedge.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub wedge: Option<WedgeSummary>,
+}
+
+/// Streams probe rows to `probes.csv`, flushing every row.
+struct CsvSink {
+    path: PathBuf,
+    out: BufWriter<File>,
+}
+
+/// A simulation with its probes and what it records.
+pub struct Run {
+    case: CaseFile,
+    source: String,
+    sim: Simulation,
+    probes: Vec<Probe>,
+    water_level: f64,
+    history: ProbeHistory,
+    extremes: Vec<ProbeExtremes>,
+    csv: Option<CsvSink>,
+    vtk_dir: Option<PathBuf>,
+    vtk_interval: f64,
+    next_vtk_time: f64,
+    vtk_files: usize,
+    ppe_iterations: u64,
+    ppe: PpeSummary,
+    stepping_time: Duration,
+    wedge: Option<WedgeTracker>,
+    last_stats: Option<StepStats>,
+}
+
+#[derive(Clone, Copy, Debug)]
+struct WedgeTracker {
+    previous_keel: f64,
+    previous_velocity: f64,
+    impact_velocity: Option<f64>,
+    impact_time: Option<f64>,
+    min_speed_after: Option<f64>,
+    max_force: f64,
+}
+
+impl Run {
+    /// Builds the scene of a validated case and samples the probes at t = 0.
+    pub fn new(case: CaseFile, source: &str) -> Result<Self, RunError> {
+        let scene = build_scene(&case, source)?;
+        let sim = Simulation::new(scene.setup)?;
+        let mut columns = vec!["t[s]".to_string()];
+        columns.extend(scene.probes.iter().flat_map(|p| p.columns()));
+        let extremes = columns[1..]
+            .iter()
+            .map(|c| ProbeExtremes {
+                column: c.clone(),
+                min: f64::INFINITY,
+                max: f64::NEG_INFINITY,
+                time_of_max: 0.0,
+            })
+            .collect();
+        let wedge = sim.body().map(|b| WedgeTracker {
+            previous_keel: b.keel.y,
+            previous_velocity: b.velocity,
+            impact_velocity: None,
+            impact_time: None,
+            min_speed_after: None,
+            max_force: 0.0,
+        });
+        let vtk_interval = case.output.vtk_interval;
+        let mut run = Self {
+            case,
+            source: source.to_string(),
+            sim,
+            probes: scene.probes,
+            water_level: scene.water_level,
+            history: ProbeHistory {
+                columns,
+                rows: Vec::new(),
+            },
+            extremes,
+            csv: None,
+            vtk_dir: None,
+            vtk_interval,
+            next_vtk_time: 0.0,
+            vtk_files: 0,
+            ppe_iterations: 0,
+            ppe: PpeSummary::default(),
+            stepping_time: Duration::ZERO,
+            wedge,
+            last_stats: None,
+        };
+        run.record();
+        Ok(run)
+    }
+
+    /// Streams probe rows to `path` from now on (header and rows so far first).
+    pub fn stream_csv(&mut self, path: &Path) -> Result<(), RunError> {
+        let io = |source| RunError::Output {
+            path: path.to_path_buf(),
+            source,
+        };
+        let mut out = BufWriter::new(File::create(path).map_err(io)?);
+        self.history.write_csv(&mut out).map_err(io)?;
+        out.flush().map_err(io)?;
+        self.csv = Some(CsvSink {
+            path: path.to_path_buf(),
+            out,
+        });
+        Ok(())
+    }
+
+    /// Writes VTK particle snapshots into `dir` every `interval` s of
+    /// simulated time (0: the case's `output.vtk_interval`), starting now.
+    pub fn write_vtk_to(&mut self, dir: &Path, interval: f64) -> Result<(), RunError> {
+        std::fs::create_dir_all(dir).map_err(|source| RunError::Output {
+            path: dir.to_path_buf(),
+            source,
+        })?;
+        if interval > 0.0 {
+            self.vtk_interval = interval;
+        }
+        self.vtk_dir = Some(dir.to_path_buf());
+        self.next_vtk_time = self.sim.time();
+        self.maybe_write_vtk()
+    }
+
+    /// Stops writing VTK snapshots.
+    pub fn stop_vtk(&mut self) {
+        self.vtk_dir = None;
+    }
+
+    /// Directory VTK snapshots go to, if any.
+    pub fn vtk_dir(&self) -> Option<&Path> {
+        self.vtk_dir.as_deref()
+    }
+
+    /// VTK files written so far.
+    pub fn vtk_files(&self) -> usize {
+        self.vtk_files
+    }
+
+    /// The case this run came from.
+    pub fn case(&self) -> &CaseFile {
+        &self.case
+    }
+    /// Where the case came from (file name).
+    pub fn source(&self) -> &str {
+        &self.source
+    }
+    /// The simulation.
+    pub fn sim(&self) -> &Simulation {
+        &self.sim
+    }
+    /// The simulation, for live settings.
+    pub fn sim_mut(&mut self) -> &mut Simulation {
+        &mut self.sim
+    }
+    /// The probes.
+    pub fn probes(&self) -> &[Probe] {
+        &self.probes
+    }
+    /// Probe values so far.
+    pub fn history(&self) -> &ProbeHistory {
+        &self.history
+    }
+    /// Still-water level, m.
+    pub fn water_level(&self) -> f64 {
+        self.water_level
+    }
+    /// Statistics of the last step.
+    pub fn last_stats(&self) -> Option<&StepStats> {
+        self.last_stats.as_ref()
+    }
+    /// Whether the case's end time is reached.
+    pub fn finished(&self) -> bool {
+        self.sim.time() >= self.case.case.end_time - 1e-12
+    }
+    /// Wall time spent stepping so far.
+    pub fn stepping_time(&self) -> Duration {
+        self.stepping_time
+    }
+
+    /// One step, then probes sampled, recorded and streamed.
+    pub fn step(&mut self) -> Result<StepStats, RunError> {
+        let started = Instant::now();
+        let stats = self.sim.step();
+        self.stepping_time += started.elapsed();
+        let stats = stats?;
+        self.ppe_iterations += stats.ppe.iterations as u64;
+        self.ppe.max_iterations = self.ppe.max_iterations.max(stats.ppe.iterations);
+        self.ppe.max_residual = self.ppe.max_residual.max(stats.ppe.relative_residual);
+        if !stats.ppe.converged {
+            self.ppe.unconverged_steps += 1;
+        }
+        self.ppe.mean_iterations = self.ppe_iterations as f64 / self.sim.steps() as f64;
+        self.last_stats = Some(stats);
+        self.track_wedge();
+        self.record();
+        if let Some(sink) = &mut self.csv {
+            let row = self.history.rows.last().expect("a row was just recorded");
+            write_row(&mut sink.out, row)
+                .and_then(|_| sink.out.flush())
+                .map_err(|source| RunError::Output {
+                    path: sink.path.clone(),
+                    source,
+                })?;
+        }
+        self.maybe_write_vtk()?;
+        Ok(stats)
+    }
+
+    fn record(&mut self) {
+        let mut row = Vec::with_capacity(self.history.columns.len());
+        row.push(self.sim.time());
+        for p in &self.probes {
+            p.sample(&self.sim, &mut row);
+        }
+        let t = row[0];
+        for (e, v) in self.extremes.iter_mut().zip(&row[1..]) {
+            e.min = e.min.min(*v);
+            if *v > e.max {
+                e.max = *v;
+                e.time_of_max = t;
+            }
+        }
+        self.history.rows.push(row);
+    }
+
+    fn track_wedge(&mut self) {
+        let (Some(w), Some(body)) = (&mut self.wedge, self.sim.body()) else {
+            return;
+        };
+        let level = self.water_level;
+        if w.impact_time.is_none() && w.previous_keel > level && body.keel.y <= level {
+            // Linear interpolation of time and velocity at the crossing.
+            let f = (w.previous_keel - level) / (w.previous_keel - body.keel.y);
+            let dt = self.last_stats.map_or(0.0, |s| s.dt);
+            w.impact_time = Some(self.sim.time() - dt + f * dt);
+            w.impact_velocity =
+                Some(-(w.previous_velocity + f * (body.velocity - w.previous_velocity)));
+        } else if w.impact_time.is_none() && self.sim.steps() == 1 && w.previous_keel <= level {
+            w.impact_time = Some(0.0);
+            w.impact_velocity = Some(-w.previous_velocity);
+        }
+        if w.impact_time.is_some() {
+            let speed = -body.velocity;
+            w.min_speed_after = Some(w.min_speed_after.map_or(speed, |m: f64| m.min(speed)));
+        }
+        w.max_force = w.max_force.max(body.fluid_force.y);
+        w.previous_keel = body.keel.y;
+        w.previous_velocity = body.velocity;
+    }
+
+    fn maybe_write_vtk(&mut self) -> Result<(), RunError> {
+        let Some(dir) = &self.vtk_dir else {
+            return Ok(());
+        };
+        if self.vtk_interval <= 0.0 || self.sim.time() + 1e-12 < self.next_vtk_time {
+            return Ok(());
+        }
+        let path = dir.join(format!("particles_{:05}.vtk", self.vtk_files));
+        vtk::write_particles(&path, &self.sim).map_err(|source| RunError::Output {
+            path: path.clone(),
+            source,
+        })?;
+        self.vtk_files += 1;
+        self.next_vtk_time += self.vtk_interval;
+        Ok(())
+    }
+
+    /// The summary of the run so far, with `status`.
+    pub fn summary(&self, status: &str) -> Summary {
+        let p = self.sim.particles();
+        Summary {
+            case: self.case.case.name.clone(),
+            case_source: self.source.clone(),
+            status: status.to_string(),
+            steps: self.sim.steps(),
+            simulated_time: self.sim.time(),
+            wall_time: self.stepping_time.as_secs_f64(),
+            threads: self.sim.threads(),
+            particles: ParticleCounts {
+                fluid: p.count(ParticleKind::Fluid),
+                wall: p.count(ParticleKind::Wall),
+                dummy_wall: p.count(ParticleKind::DummyWall),
+                body: p.count(ParticleKind::BodySurface) + p.count(ParticleKind::BodyInterior),
+            },
+            probes: self.extremes.clone(),
+            ppe: self.ppe.clone(),
+            wedge: self.wedge.map(|w| WedgeSummary {
+                impact_velocity: w.impact_velocity,
+                impact_time: w.impact_time,
+                min_velocity_after_impact: w.min_speed_after,
+                max_force: w.max_force,
+            }),
+        }
+    }
+}
+
+impl Summary {
+    /// Writes the summary as pretty JSON.
+    pub fn write(&self, path: &Path) -> Result<(), RunError> {
+        let io = |source| RunError::Output {
+            path: path.to_path_buf(),
+            source,
+        };
+        let text = serde_json::to_string_pretty(self).map_err(|e| io(std::io::Error::other(e)))?;
+        std::fs::write(path, text + "\n").map_err(io)
+    }
+}
