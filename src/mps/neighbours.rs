@@ -21,8 +21,9 @@ impl Aabb {
 }
 
 /// Neighbours of every particle within a radius, as a CSR list: the
-/// neighbours of `i` are `indices[offsets[i]..offsets[i + 1]]`, ascending by
-/// index, never `i` itself. The same pattern is the pressure matrix's.
+/// neighbours of `i` are `indices[offsets[i]..offsets[i + 1]]`, in the grid's
+/// cell order ([`CellGrid::sorted`]), never `i` itself. The same pattern is
+/// the pressure matrix's, whose unknowns are numbered in that order.
 #[derive(Clone, Debug, Default)]
 pub struct NeighbourList {
     /// Row offsets, length `n + 1`.
@@ -127,8 +128,14 @@ impl CellGrid {
         }
     }
 
+    /// Particle indices in cell order (row-major cells, ascending index
+    /// within a cell): a spatially coherent ordering.
+    pub fn sorted(&self) -> &[u32] {
+        &self.sorted
+    }
+
     /// Calls `visit(j)` for every particle `j != i` within `radius` of
-    /// `positions[i]`, in ascending cell order (and ascending index within a cell).
+    /// `positions[i]`, in cell order (that of [`Self::sorted`]).
     #[inline]
     fn for_each_near(
         &self,
@@ -157,15 +164,29 @@ impl CellGrid {
     }
 
     /// Builds the CSR neighbour list of every particle within `radius` (m,
-    /// not above the cell size), in parallel, each row sorted by index.
+    /// not above the cell size), in parallel, each row in cell order.
     pub fn neighbour_list(&self, positions: &[DVec2], radius: f64, list: &mut NeighbourList) {
+        self.neighbour_list_of(positions, radius, |_| true, list);
+    }
+
+    /// As [`Self::neighbour_list`], but rows of particles where `wanted(i)` is
+    /// false are left empty (they still appear as others' neighbours).
+    pub fn neighbour_list_of(
+        &self,
+        positions: &[DVec2],
+        radius: f64,
+        wanted: impl Fn(usize) -> bool + Sync,
+        list: &mut NeighbourList,
+    ) {
         debug_assert!(radius <= self.cell_size * (1.0 + 1e-12));
         let n = positions.len();
         let counts: Vec<usize> = (0..n)
             .into_par_iter()
             .map(|i| {
                 let mut c = 0;
-                self.for_each_near(positions, i, radius, |_| c += 1);
+                if wanted(i) {
+                    self.for_each_near(positions, i, radius, |_| c += 1);
+                }
                 c
             })
             .collect();
@@ -187,12 +208,14 @@ impl CellGrid {
             rest = tail;
         }
         rows.into_par_iter().enumerate().for_each(|(i, row)| {
+            if row.is_empty() {
+                return;
+            }
             let mut k = 0;
             self.for_each_near(positions, i, radius, |j| {
                 row[k] = j;
                 k += 1;
             });
-            row.sort_unstable();
         });
     }
 }
@@ -230,6 +253,36 @@ mod tests {
             .collect()
     }
 
+    fn sorted(row: &[u32]) -> Vec<u32> {
+        let mut v = row.to_vec();
+        v.sort_unstable();
+        v
+    }
+
+    #[test]
+    fn rows_follow_the_cell_order() {
+        let positions = cloud(500, 1.0);
+        let domain = Aabb {
+            min: DVec2::ZERO,
+            max: DVec2::splat(1.0),
+        };
+        let mut grid = CellGrid::new(domain, 0.1);
+        grid.rebuild(&positions);
+        let mut rank = vec![0; positions.len()];
+        for (r, &i) in grid.sorted().iter().enumerate() {
+            rank[i as usize] = r;
+        }
+        let mut list = NeighbourList::default();
+        grid.neighbour_list(&positions, 0.1, &mut list);
+        for i in 0..positions.len() {
+            let ranks: Vec<usize> = list.of(i).iter().map(|&j| rank[j as usize]).collect();
+            assert!(
+                ranks.windows(2).all(|w| w[0] < w[1]),
+                "row {i} not in cell order"
+            );
+        }
+    }
+
     #[test]
     fn grid_search_equals_brute_force() {
         let positions = cloud(3000, 1.0);
@@ -246,7 +299,7 @@ mod tests {
         assert_eq!(list.len(), positions.len());
         let mut total = 0;
         for (i, expected) in oracle.iter().enumerate() {
-            assert_eq!(list.of(i), expected.as_slice(), "particle {i}");
+            assert_eq!(sorted(list.of(i)), *expected, "particle {i}");
             total += expected.len();
         }
         assert!(
@@ -272,7 +325,7 @@ mod tests {
         grid.neighbour_list(&positions, 2.1 * l0, &mut list);
         let oracle = brute_force_neighbours(&positions, 2.1 * l0);
         for (i, expected) in oracle.iter().enumerate() {
-            assert_eq!(list.of(i), expected.as_slice(), "particle {i}");
+            assert_eq!(sorted(list.of(i)), *expected, "particle {i}");
         }
     }
 }

@@ -55,6 +55,12 @@ pub struct SolverLimits {
     pub min_iterations: usize,
     /// Iterations at most.
     pub max_iterations: usize,
+    /// Diagonal blocks of the preconditioner (contiguous row ranges). The
+    /// incomplete factorisation ignores couplings between blocks, so the
+    /// blocks' sweeps run in parallel; one block is plain DIC. The simulation
+    /// uses one block per solver thread, so results depend on the thread
+    /// count, and only on it.
+    pub preconditioner_blocks: usize,
 }
 
 /// What one solve did.
@@ -72,6 +78,7 @@ pub struct SolveReport {
 #[derive(Clone, Debug, Default)]
 pub struct Iccg {
     inverse_pivot: Vec<f64>,
+    block_starts: Vec<usize>,
     residual: Vec<f64>,
     preconditioned: Vec<f64>,
     direction: Vec<f64>,
@@ -87,47 +94,86 @@ fn dot(a: &[f64], b: &[f64]) -> f64 {
     partial.iter().sum()
 }
 
+/// Splits `v` at the block starts into one mutable slice per block.
+fn split_blocks<'a>(mut v: &'a mut [f64], starts: &[usize]) -> Vec<&'a mut [f64]> {
+    let mut out = Vec::with_capacity(starts.len());
+    for w in starts.windows(2) {
+        let (head, tail) = v.split_at_mut(w[1] - w[0]);
+        out.push(head);
+        v = tail;
+    }
+    out
+}
+
 impl Iccg {
-    /// Diagonal incomplete Cholesky factorisation (DIC, the IC(0) variant
-    /// whose off-diagonal factor entries equal those of `A`, as in OpenFOAM's
-    /// DICPCG): `M = (D + L) D⁻¹ (D + Lᵀ)` with
-    /// `d_i = a_ii - Σ_{k<i} a_ik² / d_k`. Rows whose pivot would not be
-    /// positive fall back to `d_i = a_ii`.
-    fn factorise(&mut self, a: &SparseSymmetric) {
+    /// Block diagonal incomplete Cholesky factorisation (DIC, the IC(0)
+    /// variant whose off-diagonal factor entries equal those of `A`, as in
+    /// OpenFOAM's DICPCG), per diagonal block of rows:
+    /// `M = (D + L) D⁻¹ (D + Lᵀ)` with `d_i = a_ii - Σ_{k<i} a_ik² / d_k` over
+    /// `k` in the same block. Rows whose pivot would not be positive fall
+    /// back to `d_i = a_ii`.
+    fn factorise(&mut self, a: &SparseSymmetric, blocks: usize) {
         let n = a.rows();
-        let mut pivot = vec![0.0; n];
-        for i in 0..n {
-            let mut d = a.values[a.diagonal[i]];
-            for k in a.row_offsets[i]..a.diagonal[i] {
-                let col = a.columns[k] as usize;
-                d -= a.values[k] * a.values[k] / pivot[col];
-            }
-            if !(d > 0.0 && d.is_finite()) {
-                d = a.values[a.diagonal[i]];
-            }
-            pivot[i] = d;
-        }
+        let blocks = blocks.clamp(1, n.max(1));
+        self.block_starts.clear();
+        self.block_starts
+            .extend((0..=blocks).map(|b| b * n / blocks));
         self.inverse_pivot.clear();
-        self.inverse_pivot.extend(pivot.iter().map(|d| 1.0 / d));
+        self.inverse_pivot.resize(n, 0.0);
+        let starts = self.block_starts.clone();
+        split_blocks(&mut self.inverse_pivot, &starts)
+            .into_par_iter()
+            .enumerate()
+            .for_each(|(b, inverse)| {
+                let first = starts[b];
+                for (local, i) in (first..starts[b + 1]).enumerate() {
+                    let mut d = a.values[a.diagonal[i]];
+                    for k in a.row_offsets[i]..a.diagonal[i] {
+                        let col = a.columns[k] as usize;
+                        if col >= first {
+                            // inverse[col - first] holds 1/d_col already.
+                            d -= a.values[k] * a.values[k] * inverse[col - first];
+                        }
+                    }
+                    if !(d > 0.0 && d.is_finite()) {
+                        d = a.values[a.diagonal[i]];
+                    }
+                    inverse[local] = 1.0 / d;
+                }
+            });
     }
 
-    /// `z = M⁻¹ r`: forward sweep `(D + L) y = r`, then `(D + Lᵀ) z = D y`.
-    fn precondition(inverse_pivot: &[f64], a: &SparseSymmetric, r: &[f64], z: &mut [f64]) {
-        let n = a.rows();
-        for i in 0..n {
-            let mut s = r[i];
-            for k in a.row_offsets[i]..a.diagonal[i] {
-                s -= a.values[k] * z[a.columns[k] as usize];
-            }
-            z[i] = s * inverse_pivot[i];
-        }
-        for i in (0..n).rev() {
-            let mut s = 0.0;
-            for k in a.diagonal[i] + 1..a.row_offsets[i + 1] {
-                s += a.values[k] * z[a.columns[k] as usize];
-            }
-            z[i] -= s * inverse_pivot[i];
-        }
+    /// `z = M⁻¹ r`, block by block in parallel: forward sweep
+    /// `(D + L) y = r`, then `(D + Lᵀ) z = D y`.
+    fn precondition(&self, a: &SparseSymmetric, r: &[f64], z: &mut [f64]) {
+        let starts = &self.block_starts;
+        let inverse_pivot = &self.inverse_pivot;
+        split_blocks(z, starts)
+            .into_par_iter()
+            .enumerate()
+            .for_each(|(b, zb)| {
+                let (first, end) = (starts[b], starts[b + 1]);
+                for i in first..end {
+                    let mut s = r[i];
+                    for k in a.row_offsets[i]..a.diagonal[i] {
+                        let col = a.columns[k] as usize;
+                        if col >= first {
+                            s -= a.values[k] * zb[col - first];
+                        }
+                    }
+                    zb[i - first] = s * inverse_pivot[i];
+                }
+                for i in (first..end).rev() {
+                    let mut s = 0.0;
+                    for k in a.diagonal[i] + 1..a.row_offsets[i + 1] {
+                        let col = a.columns[k] as usize;
+                        if col < end {
+                            s += a.values[k] * zb[col - first];
+                        }
+                    }
+                    zb[i - first] -= s * inverse_pivot[i];
+                }
+            });
     }
 
     /// Solves `A x = b` by preconditioned conjugate gradients starting from
@@ -147,7 +193,7 @@ impl Iccg {
                 converged: true,
             };
         }
-        self.factorise(a);
+        self.factorise(a, limits.preconditioner_blocks);
         self.residual.resize(n, 0.0);
         self.preconditioned.resize(n, 0.0);
         self.direction.resize(n, 0.0);
@@ -168,39 +214,66 @@ impl Iccg {
             };
         }
         let mut residual_norm = dot(&self.residual, &self.residual).sqrt();
-        Self::precondition(
-            &self.inverse_pivot,
-            a,
-            &self.residual,
-            &mut self.preconditioned,
-        );
+        let mut preconditioned = std::mem::take(&mut self.preconditioned);
+        self.precondition(a, &self.residual, &mut preconditioned);
+        self.preconditioned = preconditioned;
         self.direction.copy_from_slice(&self.preconditioned);
         let mut rz = dot(&self.residual, &self.preconditioned);
         let mut iterations = 0;
         while iterations < limits.max_iterations
             && (iterations < limits.min_iterations || residual_norm > limits.tolerance * b_norm)
         {
-            a.multiply(&self.direction, &mut self.product);
-            let pap = dot(&self.direction, &self.product);
+            // Fused passes over fixed row blocks (fewer parallel launches; the
+            // partial sums are added in block order, so the result does not
+            // depend on the thread count).
+            let direction = &self.direction;
+            let pap: f64 = self
+                .product
+                .par_chunks_mut(DOT_BLOCK)
+                .enumerate()
+                .map(|(c, chunk)| {
+                    let mut partial = 0.0;
+                    for (local, y) in chunk.iter_mut().enumerate() {
+                        let row = c * DOT_BLOCK + local;
+                        let range = a.row_offsets[row]..a.row_offsets[row + 1];
+                        *y = a.columns[range.clone()]
+                            .iter()
+                            .zip(&a.values[range])
+                            .map(|(&col, &v)| v * direction[col as usize])
+                            .sum();
+                        partial += *y * direction[row];
+                    }
+                    partial
+                })
+                .collect::<Vec<f64>>()
+                .iter()
+                .sum();
             if !(pap > 0.0) || rz == 0.0 {
                 break;
             }
             let alpha = rz / pap;
-            x.par_iter_mut()
-                .zip(&self.direction)
-                .for_each(|(xi, pi)| *xi += alpha * pi);
-            self.residual
-                .par_iter_mut()
-                .zip(&self.product)
-                .for_each(|(ri, api)| *ri -= alpha * api);
-            residual_norm = dot(&self.residual, &self.residual).sqrt();
+            let rr: f64 = x
+                .par_chunks_mut(DOT_BLOCK)
+                .zip(self.residual.par_chunks_mut(DOT_BLOCK))
+                .zip(self.direction.par_chunks(DOT_BLOCK))
+                .zip(self.product.par_chunks(DOT_BLOCK))
+                .map(|(((xc, rc), pc), apc)| {
+                    let mut partial = 0.0;
+                    for k in 0..xc.len() {
+                        xc[k] += alpha * pc[k];
+                        rc[k] -= alpha * apc[k];
+                        partial += rc[k] * rc[k];
+                    }
+                    partial
+                })
+                .collect::<Vec<f64>>()
+                .iter()
+                .sum();
+            residual_norm = rr.sqrt();
             iterations += 1;
-            Self::precondition(
-                &self.inverse_pivot,
-                a,
-                &self.residual,
-                &mut self.preconditioned,
-            );
+            let mut preconditioned = std::mem::take(&mut self.preconditioned);
+            self.precondition(a, &self.residual, &mut preconditioned);
+            self.preconditioned = preconditioned;
             let rz_next = dot(&self.residual, &self.preconditioned);
             let beta = rz_next / rz;
             rz = rz_next;
@@ -267,6 +340,7 @@ mod tests {
             tolerance: 1e-10,
             min_iterations: 0,
             max_iterations: 500,
+            preconditioner_blocks: 1,
         };
         let report = Iccg::default().solve(&a, &b, &mut x, limits);
         assert!(report.converged, "{report:?}");
@@ -281,6 +355,32 @@ mod tests {
     }
 
     #[test]
+    fn block_preconditioner_converges_to_the_same_solution() {
+        let a = grid_matrix(30);
+        let n = a.rows();
+        let exact: Vec<f64> = (0..n).map(|i| (i as f64 * 0.11).cos()).collect();
+        let mut b = vec![0.0; n];
+        a.multiply(&exact, &mut b);
+        for blocks in [1, 2, 3, 7] {
+            let mut x = vec![0.0; n];
+            let limits = SolverLimits {
+                tolerance: 1e-10,
+                min_iterations: 0,
+                max_iterations: 500,
+                preconditioner_blocks: blocks,
+            };
+            let report = Iccg::default().solve(&a, &b, &mut x, limits);
+            assert!(report.converged, "{blocks} blocks: {report:?}");
+            let err = x
+                .iter()
+                .zip(&exact)
+                .map(|(p, q)| (p - q).abs())
+                .fold(0.0, f64::max);
+            assert!(err < 1e-7, "{blocks} blocks: max error {err}");
+        }
+    }
+
+    #[test]
     fn warm_start_from_the_solution_needs_only_min_iterations() {
         let a = grid_matrix(20);
         let n = a.rows();
@@ -292,6 +392,7 @@ mod tests {
             tolerance: 1e-6,
             min_iterations: 0,
             max_iterations: 100,
+            preconditioner_blocks: 1,
         };
         let report = Iccg::default().solve(&a, &b, &mut x, limits);
         assert_eq!(report.iterations, 0);

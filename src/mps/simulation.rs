@@ -9,7 +9,9 @@ use rayon::prelude::*;
 use super::body::{BodyMotion, RigidBody};
 use super::kernel::{KernelConstants, weight};
 use super::neighbours::{Aabb, CellGrid, NeighbourList};
-use super::operators::{DIMENSION, gradient_with_reference, number_density, vector_laplacian_at};
+use super::operators::{
+    DIMENSION, cmps_gradient_at, gradient_with_reference, number_density, vector_laplacian_at,
+};
 use super::particles::{ParticleKind, Particles, PressureCondition};
 use super::ppe::{Iccg, SolveReport, SolverLimits, SparseSymmetric};
 
@@ -56,6 +58,8 @@ pub struct SolverSettings {
     pub source_relaxation: f64,
     /// Clamp negative pressures to zero after the solve.
     pub clamp_negative_pressure: bool,
+    /// Pressure-gradient model.
+    pub gradient: GradientModel,
     /// Solver threads (0: as many as the machine has).
     pub threads: usize,
 }
@@ -77,9 +81,21 @@ impl Default for SolverSettings {
             compressibility: 0.45e-9,
             source_relaxation: 0.2,
             clamp_negative_pressure: true,
+            gradient: GradientModel::MinimumPressure,
             threads: 0,
         }
     }
+}
+
+/// Pressure-gradient model of the correction step.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum GradientModel {
+    /// Koshizuka's stabilised form, Eq. 8 with `P_i` replaced by `P̂_i`.
+    MinimumPressure,
+    /// CMPS (Khayyer & Gotoh 2008): `(d/n0) Σ [(P_i+P_j) - (P̂_i+P̂_j)] r_ij w/|r_ij|²`,
+    /// antisymmetric in i and j, so it conserves linear momentum.
+    Cmps,
 }
 
 /// Everything a simulation starts from.
@@ -205,6 +221,7 @@ pub struct Simulation {
     unknown_of: Vec<u32>,
     iccg: Iccg,
     scratch_vectors: Vec<DVec2>,
+    minimum_pressure: Vec<f64>,
     time: f64,
     steps: u64,
     pool: Arc<rayon::ThreadPool>,
@@ -247,6 +264,7 @@ impl Simulation {
             unknown_of: vec![NOT_UNKNOWN; n],
             iccg: Iccg::default(),
             scratch_vectors: vec![DVec2::ZERO; n],
+            minimum_pressure: vec![0.0; n],
             time: 0.0,
             steps: 0,
             pool: Arc::new(pool),
@@ -382,9 +400,13 @@ impl Simulation {
 
     fn rebuild_neighbours(&mut self) {
         self.grid.rebuild(&self.particles.position);
-        self.grid.neighbour_list(
+        // Only particles in the pressure equation need their own neighbours:
+        // dummies are read as neighbours (number density, viscosity) only.
+        let kinds = &self.particles.kind;
+        self.grid.neighbour_list_of(
             &self.particles.position,
             self.constants.max_radius(),
+            |i| kinds[i].in_pressure_equation(),
             &mut self.neighbours,
         );
     }
@@ -445,6 +467,7 @@ impl Simulation {
             tolerance: self.settings.ppe_tolerance,
             min_iterations: self.settings.ppe_min_iterations,
             max_iterations: self.settings.ppe_max_iterations,
+            preconditioner_blocks: self.pool.current_num_threads(),
         };
         let report = self
             .iccg
@@ -632,8 +655,12 @@ impl Simulation {
         let n = p.len();
         self.unknown_of.clear();
         self.unknown_of.resize(n, NOT_UNKNOWN);
+        // Unknowns numbered in the grid's cell order, the order of every
+        // neighbour row: each matrix row's columns come out ascending, and the
+        // preconditioner's blocks are spatial slabs.
         let mut rows = 0u32;
-        for i in 0..n {
+        for &i in self.grid.sorted() {
+            let i = i as usize;
             if p.condition[i] == PressureCondition::Interior {
                 self.unknown_of[i] = rows;
                 rows += 1;
@@ -648,7 +675,11 @@ impl Simulation {
         let n0 = self.constants.number_density.n0;
         let unknown_of = &self.unknown_of;
         let list = &self.neighbours;
-        let row_particles: Vec<u32> = (0..n as u32)
+        let row_particles: Vec<u32> = self
+            .grid
+            .sorted()
+            .iter()
+            .copied()
             .filter(|&i| unknown_of[i as usize] != NOT_UNKNOWN)
             .collect();
 
@@ -776,8 +807,25 @@ impl Simulation {
     fn correct(&mut self, dt: f64) {
         let factor = dt / self.fluid.density;
         let c = self.constants.number_density;
+        let r2 = c.radius * c.radius;
         let p = &self.particles;
         let list = &self.neighbours;
+        let counts = |j: usize| p.kind[j].in_pressure_equation();
+        // P̂_i: the minimum pressure over particle i and its neighbours in the equation.
+        self.minimum_pressure
+            .par_iter_mut()
+            .enumerate()
+            .for_each(|(i, m)| {
+                let xi = p.position[i];
+                *m = list
+                    .of(i)
+                    .iter()
+                    .map(|&j| j as usize)
+                    .filter(|&j| counts(j) && (p.position[j] - xi).length_squared() < r2)
+                    .fold(p.pressure[i], |m, j| m.min(p.pressure[j]));
+            });
+        let minimum = &self.minimum_pressure;
+        let model = self.settings.gradient;
         self.scratch_vectors
             .par_iter_mut()
             .enumerate()
@@ -786,17 +834,20 @@ impl Simulation {
                 if p.kind[i] != ParticleKind::Fluid {
                     return;
                 }
-                let xi = p.position[i];
-                let counts = |j: usize| p.kind[j].in_pressure_equation();
-                let mut minimum = p.pressure[i];
-                for &j in list.of(i) {
-                    let j = j as usize;
-                    if counts(j) && (p.position[j] - xi).length_squared() < c.radius * c.radius {
-                        minimum = minimum.min(p.pressure[j]);
+                let grad = match model {
+                    GradientModel::MinimumPressure => gradient_with_reference(
+                        i,
+                        minimum[i],
+                        &p.position,
+                        &p.pressure,
+                        list,
+                        &c,
+                        counts,
+                    ),
+                    GradientModel::Cmps => {
+                        cmps_gradient_at(i, &p.position, &p.pressure, minimum, list, &c, counts)
                     }
-                }
-                let grad =
-                    gradient_with_reference(i, minimum, &p.position, &p.pressure, list, &c, counts);
+                };
                 *du = -grad * factor;
             });
         let du = &self.scratch_vectors;
