@@ -1,0 +1,78 @@
+//! Still water settles to hydrostatic pressure (VALIDATION.md §1).
+//!
+//! `cases/hydrostatic.toml`: water H = 0.3 m deep in a 0.4 m tank, l0 = 0.01 m
+//! (30 particle layers), Δt ≤ 0.5 ms, run 1.5 s. Checks: the bottom-centre pressure
+//! averaged over the last 0.2 s is within 3% of ρ g H; the RMS deviation of
+//! the particle pressures from ρ g (H - y) over the interior fluid, relative
+//! to ρ g H, stays below a bound; no particle leaves the tank.
+
+use mps_lab::case::CaseFile;
+use mps_lab::mps::{ParticleKind, PressureCondition};
+use mps_lab::run::Run;
+
+#[test]
+fn hydrostatic_tank_settles_to_rho_g_h() {
+    let case = CaseFile::load("cases/hydrostatic.toml".as_ref(), &[]).expect("case loads");
+    let rho = case.fluid.density;
+    let g = case.fluid.gravity;
+    let depth = case.fluid_blocks[0].y_max;
+    let width = case.tank.width;
+    let end = case.case.end_time;
+    let mut run = Run::new(case, "cases/hydrostatic.toml").expect("scene builds");
+
+    // RMS deviation sampled every 10 steps over the last 0.2 s.
+    let mut rms_samples = Vec::new();
+    while !run.finished() {
+        run.step().expect("step succeeds");
+        let sim = run.sim();
+        if sim.time() > end - 0.2 && sim.steps() % 10 == 0 {
+            let p = sim.particles();
+            let (mut sum, mut count) = (0.0, 0usize);
+            for i in 0..p.len() {
+                if p.kind[i] == ParticleKind::Fluid && p.condition[i] == PressureCondition::Interior {
+                    let expected = rho * g * (depth - p.position[i].y);
+                    sum += (p.pressure[i] - expected).powi(2);
+                    count += 1;
+                }
+            }
+            rms_samples.push((sum / count as f64).sqrt() / (rho * g * depth));
+        }
+    }
+
+    let history = run.history();
+    let column = history.column("p_bottom").expect("p_bottom probe");
+    let window: Vec<f64> = history
+        .rows
+        .iter()
+        .filter(|r| r[0] > end - 0.2)
+        .map(|r| r[column])
+        .collect();
+    let mean_bottom = window.iter().sum::<f64>() / window.len() as f64;
+    let expected = rho * g * depth;
+    let error = mean_bottom / expected - 1.0;
+    let rms = rms_samples.iter().sum::<f64>() / rms_samples.len() as f64;
+    println!(
+        "bottom pressure over the last 0.2 s: {mean_bottom:.1} Pa vs rho g H = {expected:.1} Pa ({:+.2}%); \
+         RMS deviation from rho g (H - y): {:.2}% of rho g H",
+        error * 100.0,
+        rms * 100.0
+    );
+    assert!(error.abs() < 0.03, "bottom pressure off by {:.2}%", error * 100.0);
+    // A classic MPS pressure field is noisy, and the more so the smaller Δt
+    // (the source term scales as ρ/Δt²): measured here 30% at Δt = 0.5 ms
+    // (13% at 1 ms, where the mean is 2.8% high instead). The bound is that
+    // with margin, so a regression in the pressure solve shows.
+    assert!(rms < 0.40, "RMS pressure noise {:.1}% of rho g H", rms * 100.0);
+
+    let sim = run.sim();
+    let p = sim.particles();
+    for i in 0..p.len() {
+        if p.kind[i] == ParticleKind::Fluid {
+            let x = p.position[i];
+            assert!(
+                x.x > 0.0 && x.x < width && x.y > 0.0 && x.y < depth * 1.2,
+                "fluid particle {i} left the water body: {x}"
+            );
+        }
+    }
+}
