@@ -5,8 +5,10 @@
 //! - [`case`]: case files, their validation and particle generation.
 //! - [`run`]: a simulation with probes, CSV streaming and the summary.
 //! - [`app`]: the Bevy plugin, headless runner and sandbox window.
+//! - [`bench`]: the solver benchmark.
 
 pub mod app;
+pub mod bench;
 pub mod case;
 pub mod mps;
 pub mod run;

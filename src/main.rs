@@ -17,9 +17,10 @@ struct Cli {
     /// Run headless, as fast as the machine allows, writing probe data.
     #[arg(long)]
     no_window: bool,
-    /// Output folder for `probes.csv`, `summary.json` and VTK snapshots (headless).
-    #[arg(long, default_value = "out")]
-    out: PathBuf,
+    /// Output folder for `probes.csv`, `summary.json` and VTK snapshots
+    /// (headless; default `out`), or for `bench.json` with `--bench`.
+    #[arg(long)]
+    out: Option<PathBuf>,
     /// Simulated end time, s (overrides `case.end_time`).
     #[arg(long)]
     until: Option<f64>,
@@ -32,6 +33,33 @@ struct Cli {
     /// No progress bar on stderr.
     #[arg(long)]
     quiet: bool,
+    /// Run the solver benchmark (dam break at two resolutions, a ~6000
+    /// particle still tank; 1 and 2 threads) and print medians; with
+    /// `--out DIR` also write `DIR/bench.json`.
+    #[arg(long)]
+    bench: bool,
+}
+
+fn bench(out: Option<&std::path::Path>) -> ExitCode {
+    let results = match mps_lab::bench::run_standard(|line| println!("{line}")) {
+        Ok(r) => r,
+        Err(e) => {
+            eprintln!("error: benchmark failed: {e}");
+            return ExitCode::from(1);
+        }
+    };
+    if let Some(dir) = out {
+        let path = dir.join("bench.json");
+        let written = std::fs::create_dir_all(dir).and_then(|_| {
+            let text = serde_json::to_string_pretty(&results).map_err(std::io::Error::other)?;
+            std::fs::write(&path, text)
+        });
+        if let Err(e) = written {
+            eprintln!("error: cannot write {}: {e}", path.display());
+            return ExitCode::from(2);
+        }
+    }
+    ExitCode::SUCCESS
 }
 
 fn load_case(cli: &Cli) -> Result<(CaseFile, String), String> {
@@ -54,6 +82,9 @@ fn load_case(cli: &Cli) -> Result<(CaseFile, String), String> {
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
+    if cli.bench {
+        return bench(cli.out.as_deref());
+    }
     let (case, source) = match load_case(&cli) {
         Ok(c) => c,
         Err(e) => {
@@ -62,10 +93,11 @@ fn main() -> ExitCode {
         }
     };
     if cli.no_window {
+        let out_dir = cli.out.clone().unwrap_or_else(|| PathBuf::from("out"));
         let options = HeadlessOptions {
             case,
             source,
-            out_dir: cli.out.clone(),
+            out_dir: out_dir.clone(),
             progress: !cli.quiet,
             vtk_interval: cli.vtk_interval,
         };
@@ -77,7 +109,7 @@ fn main() -> ExitCode {
                         summary.steps,
                         summary.simulated_time,
                         summary.wall_time,
-                        cli.out.display()
+                        out_dir.display()
                     );
                 }
                 ExitCode::SUCCESS

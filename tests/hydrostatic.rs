@@ -29,7 +29,8 @@ fn hydrostatic_tank_settles_to_rho_g_h() {
             let p = sim.particles();
             let (mut sum, mut count) = (0.0, 0usize);
             for i in 0..p.len() {
-                if p.kind[i] == ParticleKind::Fluid && p.condition[i] == PressureCondition::Interior {
+                if p.kind[i] == ParticleKind::Fluid && p.condition[i] == PressureCondition::Interior
+                {
                     let expected = rho * g * (depth - p.position[i].y);
                     sum += (p.pressure[i] - expected).powi(2);
                     count += 1;
@@ -57,12 +58,20 @@ fn hydrostatic_tank_settles_to_rho_g_h() {
         error * 100.0,
         rms * 100.0
     );
-    assert!(error.abs() < 0.03, "bottom pressure off by {:.2}%", error * 100.0);
+    assert!(
+        error.abs() < 0.03,
+        "bottom pressure off by {:.2}%",
+        error * 100.0
+    );
     // A classic MPS pressure field is noisy, and the more so the smaller Δt
     // (the source term scales as ρ/Δt²): measured here 30% at Δt = 0.5 ms
     // (13% at 1 ms, where the mean is 2.8% high instead). The bound is that
     // with margin, so a regression in the pressure solve shows.
-    assert!(rms < 0.40, "RMS pressure noise {:.1}% of rho g H", rms * 100.0);
+    assert!(
+        rms < 0.40,
+        "RMS pressure noise {:.1}% of rho g H",
+        rms * 100.0
+    );
 
     let sim = run.sim();
     let p = sim.particles();

@@ -331,22 +331,31 @@ impl CaseFile {
 
     /// Parses and validates case text; `file` names it in errors.
     pub fn parse(text: &str, file: &str, overrides: &[String]) -> Result<Self, CaseError> {
-        let mut table: toml::Table =
-            text.parse()
-                .map_err(|e: toml::de::Error| CaseError::Syntax {
-                    file: file.to_string(),
-                    message: e.to_string(),
-                })?;
+        let mut table: toml::Table = text.parse().map_err(|e: toml::de::Error| {
+            let position = e.span().map_or(String::new(), |span| {
+                let before = &text[..span.start.min(text.len())];
+                let line = before.matches('\n').count() + 1;
+                let column = before.len() - before.rfind('\n').map_or(0, |k| k + 1) + 1;
+                format!(" at line {line}, column {column}")
+            });
+            CaseError::Syntax {
+                file: file.to_string(),
+                message: format!("{}{position}", e.message()),
+            }
+        })?;
         for assignment in overrides {
             apply_override(&mut table, assignment)?;
         }
         let case: CaseFile =
             serde_path_to_error::deserialize(toml::Value::Table(table)).map_err(|e| {
                 let key = e.path().to_string();
+                // The TOML deserializer appends "in `key`" on a new line: one line is enough.
+                let message = e.into_inner().to_string();
+                let message = message.lines().next().unwrap_or_default().to_string();
                 CaseError::Key {
                     file: file.to_string(),
                     key,
-                    message: e.into_inner().to_string(),
+                    message,
                 }
             })?;
         case.validate(file)?;

@@ -1,0 +1,194 @@
+//! The solver benchmark (`mps-lab --bench`, also `cargo bench`): median
+//! wall time per step and per phase, and particle-steps per second, for the
+//! dam break at two resolutions and a still tank of the paper's size, on 1
+//! and 2 solver threads. No Bevy: it times the solver alone.
+
+use std::time::Duration;
+
+use serde::Serialize;
+
+use crate::case::{CaseError, CaseFile, build_scene};
+use crate::mps::{PhaseTimes, SimError, Simulation};
+
+/// One benchmark scene.
+#[derive(Clone, Debug)]
+pub struct BenchCase {
+    /// Name in the report.
+    pub name: String,
+    /// Case text (TOML).
+    pub text: &'static str,
+    /// Overrides applied to it.
+    pub overrides: Vec<String>,
+    /// Steps run before timing.
+    pub warmup_steps: usize,
+    /// Steps timed.
+    pub timed_steps: usize,
+}
+
+/// The measured figures of one scene on one thread count.
+#[derive(Clone, Debug, Serialize)]
+pub struct BenchResult {
+    /// Scene name.
+    pub case: String,
+    /// Solver threads.
+    pub threads: usize,
+    /// Particles of every kind.
+    pub particles: usize,
+    /// Steps timed.
+    pub steps: usize,
+    /// Median wall time per step, ms.
+    pub median_step_ms: f64,
+    /// Median per phase, ms: neighbours, explicit, PPE assembly, PPE solve, correction.
+    pub median_phase_ms: [f64; 5],
+    /// Mean pressure-solve iterations per step.
+    pub mean_ppe_iterations: f64,
+    /// Particles × steps per wall second at the median step time.
+    pub particle_steps_per_second: f64,
+}
+
+/// Why a benchmark could not run.
+#[derive(Debug, thiserror::Error)]
+pub enum BenchError {
+    /// Its case is invalid.
+    #[error(transparent)]
+    Case(#[from] CaseError),
+    /// The simulation failed.
+    #[error(transparent)]
+    Simulation(#[from] SimError),
+}
+
+const DAM_BREAK: &str = include_str!("../cases/dam_break.toml");
+const HYDROSTATIC: &str = include_str!("../cases/hydrostatic.toml");
+
+/// The standard scenes: dam break at a/l0 = 20 and 40, and a still tank
+/// 1.0 m × 0.52 m at l0 = 0.01 m with the paper's settings (Δt ≤ 1 ms), about 6000 particles.
+pub fn standard_cases() -> Vec<BenchCase> {
+    let set = |v: &[&str]| v.iter().map(|s| s.to_string()).collect::<Vec<_>>();
+    vec![
+        BenchCase {
+            name: "dam_break a/l0=20".into(),
+            text: DAM_BREAK,
+            overrides: vec![],
+            warmup_steps: 20,
+            timed_steps: 200,
+        },
+        BenchCase {
+            name: "dam_break a/l0=40".into(),
+            text: DAM_BREAK,
+            overrides: set(&["solver.l0=0.00142875"]),
+            warmup_steps: 20,
+            timed_steps: 100,
+        },
+        BenchCase {
+            name: "still tank ~6000 (paper's settings)".into(),
+            text: HYDROSTATIC,
+            overrides: set(&[
+                "tank.width=1.0",
+                "tank.height=0.6",
+                "fluid_block.0.x_max=1.0",
+                "fluid_block.0.y_max=0.52",
+                "probe.0.position=[0.5, 0.0]",
+                "probe.1.position=[0.5, 0.26]",
+                "probe.2.x=0.5",
+                "solver.max_dt=1e-3",
+            ]),
+            warmup_steps: 50,
+            timed_steps: 100,
+        },
+    ]
+}
+
+fn median(mut values: Vec<f64>) -> f64 {
+    values.sort_by(f64::total_cmp);
+    let n = values.len();
+    if n == 0 {
+        0.0
+    } else if n % 2 == 1 {
+        values[n / 2]
+    } else {
+        0.5 * (values[n / 2 - 1] + values[n / 2])
+    }
+}
+
+fn ms(d: Duration) -> f64 {
+    d.as_secs_f64() * 1e3
+}
+
+/// Runs one scene on `threads` solver threads.
+pub fn run_case(case: &BenchCase, threads: usize) -> Result<BenchResult, BenchError> {
+    let mut overrides = case.overrides.clone();
+    overrides.push(format!("solver.threads={threads}"));
+    let file = CaseFile::parse(case.text, &case.name, &overrides)?;
+    let scene = build_scene(&file, &case.name)?;
+    let mut sim = Simulation::new(scene.setup)?;
+    for _ in 0..case.warmup_steps {
+        sim.step()?;
+    }
+    let mut phases: Vec<PhaseTimes> = Vec::with_capacity(case.timed_steps);
+    let mut iterations = 0usize;
+    for _ in 0..case.timed_steps {
+        let stats = sim.step()?;
+        iterations += stats.ppe.iterations;
+        phases.push(stats.phases);
+    }
+    let step = median(phases.iter().map(|p| ms(p.total())).collect());
+    let phase = |f: fn(&PhaseTimes) -> Duration| median(phases.iter().map(|p| ms(f(p))).collect());
+    let particles = sim.particles().len();
+    Ok(BenchResult {
+        case: case.name.clone(),
+        threads,
+        particles,
+        steps: case.timed_steps,
+        median_step_ms: step,
+        median_phase_ms: [
+            phase(|p| p.neighbours),
+            phase(|p| p.explicit),
+            phase(|p| p.ppe_assembly),
+            phase(|p| p.ppe_solve),
+            phase(|p| p.correction),
+        ],
+        mean_ppe_iterations: iterations as f64 / case.timed_steps as f64,
+        particle_steps_per_second: particles as f64 / (step * 1e-3),
+    })
+}
+
+/// Runs every standard scene on 1 and 2 threads, printing a table as it goes.
+pub fn run_standard(mut print: impl FnMut(&str)) -> Result<Vec<BenchResult>, BenchError> {
+    print(&format!(
+        "{:<38} {:>3} {:>6} {:>9} {:>7} {:>7} {:>7} {:>7} {:>7} {:>6} {:>12}",
+        "case",
+        "thr",
+        "parts",
+        "step ms",
+        "neigh",
+        "expl",
+        "asm",
+        "solve",
+        "corr",
+        "iters",
+        "part-step/s"
+    ));
+    let mut results = Vec::new();
+    for case in standard_cases() {
+        for threads in [1, 2] {
+            let r = run_case(&case, threads)?;
+            let [a, b, c, d, e] = r.median_phase_ms;
+            print(&format!(
+                "{:<38} {:>3} {:>6} {:>9.2} {:>7.2} {:>7.2} {:>7.2} {:>7.2} {:>7.2} {:>6.1} {:>12.3e}",
+                r.case,
+                r.threads,
+                r.particles,
+                r.median_step_ms,
+                a,
+                b,
+                c,
+                d,
+                e,
+                r.mean_ppe_iterations,
+                r.particle_steps_per_second
+            ));
+            results.push(r);
+        }
+    }
+    Ok(results)
+}
