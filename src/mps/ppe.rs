@@ -77,12 +77,27 @@ pub struct SolveReport {
 /// Reusable work vectors and the preconditioner of the ICCG solve.
 #[derive(Clone, Debug, Default)]
 pub struct Iccg {
-    inverse_pivot: Vec<f64>,
+    /// DIC pivots `d̃_i`.
+    pivot: Vec<f64>,
+    /// `√d̃_i`.
+    sqrt_pivot: Vec<f64>,
+    /// `a_ii - 2 d̃_i`, the diagonal left over in Eisenstat's splitting.
+    diagonal_excess: Vec<f64>,
+    /// First row of each block, and `n` at the end.
     block_starts: Vec<usize>,
+    /// Couplings between blocks (ignored by the factorisation), CSR over rows.
+    cross_offsets: Vec<usize>,
+    cross: Vec<(u32, f64)>,
+    /// Transformed unknowns `x̂`.
+    transformed: Vec<f64>,
+    /// Transformed residual `r̂`.
     residual: Vec<f64>,
-    preconditioned: Vec<f64>,
+    /// Search direction.
     direction: Vec<f64>,
+    /// `Â p`.
     product: Vec<f64>,
+    /// `Û⁻¹ D̃^½ p` inside the product.
+    scratch: Vec<f64>,
 }
 
 fn dot(a: &[f64], b: &[f64]) -> f64 {
@@ -95,7 +110,7 @@ fn dot(a: &[f64], b: &[f64]) -> f64 {
 }
 
 /// Splits `v` at the block starts into one mutable slice per block.
-fn split_blocks<'a>(mut v: &'a mut [f64], starts: &[usize]) -> Vec<&'a mut [f64]> {
+fn split_blocks<'a, T>(mut v: &'a mut [T], starts: &[usize]) -> Vec<&'a mut [T]> {
     let mut out = Vec::with_capacity(starts.len());
     for w in starts.windows(2) {
         let (head, tail) = v.split_at_mut(w[1] - w[0]);
@@ -105,79 +120,167 @@ fn split_blocks<'a>(mut v: &'a mut [f64], starts: &[usize]) -> Vec<&'a mut [f64]
     out
 }
 
+/// Strictly-lower entries of `row` inside the block starting at `first`.
+#[inline]
+fn lower_in_block(a: &SparseSymmetric, row: usize, first: usize) -> std::ops::Range<usize> {
+    let mut k = a.row_offsets[row];
+    let end = a.diagonal[row];
+    while k < end && (a.columns[k] as usize) < first {
+        k += 1;
+    }
+    k..end
+}
+
+/// Strictly-upper entries of `row` inside the block ending before `end_row`.
+#[inline]
+fn upper_in_block(a: &SparseSymmetric, row: usize, end_row: usize) -> std::ops::Range<usize> {
+    let start = a.diagonal[row] + 1;
+    let mut k = a.row_offsets[row + 1];
+    while k > start && (a.columns[k - 1] as usize) >= end_row {
+        k -= 1;
+    }
+    start..k
+}
+
 impl Iccg {
     /// Block diagonal incomplete Cholesky factorisation (DIC, the IC(0)
     /// variant whose off-diagonal factor entries equal those of `A`, as in
     /// OpenFOAM's DICPCG), per diagonal block of rows:
-    /// `M = (D + L) D⁻¹ (D + Lᵀ)` with `d_i = a_ii - Σ_{k<i} a_ik² / d_k` over
+    /// `M = (D̃ + L) D̃⁻¹ (D̃ + U)` with `d̃_i = a_ii - Σ_{k<i} a_ik² / d̃_k` over
     /// `k` in the same block. Rows whose pivot would not be positive fall
-    /// back to `d_i = a_ii`.
+    /// back to `d̃_i = a_ii`. Also collects the couplings between blocks.
     fn factorise(&mut self, a: &SparseSymmetric, blocks: usize) {
         let n = a.rows();
         let blocks = blocks.clamp(1, n.max(1));
         self.block_starts.clear();
         self.block_starts
             .extend((0..=blocks).map(|b| b * n / blocks));
-        self.inverse_pivot.clear();
-        self.inverse_pivot.resize(n, 0.0);
+        self.pivot.clear();
+        self.pivot.resize(n, 0.0);
         let starts = self.block_starts.clone();
-        split_blocks(&mut self.inverse_pivot, &starts)
+        let cross_per_block: Vec<Vec<(usize, u32, f64)>> = split_blocks(&mut self.pivot, &starts)
             .into_par_iter()
             .enumerate()
-            .for_each(|(b, inverse)| {
-                let first = starts[b];
-                for (local, i) in (first..starts[b + 1]).enumerate() {
+            .map(|(b, pivot)| {
+                let (first, end) = (starts[b], starts[b + 1]);
+                let mut cross = Vec::new();
+                for i in first..end {
                     let mut d = a.values[a.diagonal[i]];
-                    for k in a.row_offsets[i]..a.diagonal[i] {
+                    for k in a.row_offsets[i]..a.row_offsets[i + 1] {
                         let col = a.columns[k] as usize;
-                        if col >= first {
-                            // inverse[col - first] holds 1/d_col already.
-                            d -= a.values[k] * a.values[k] * inverse[col - first];
+                        if col < first || col >= end {
+                            cross.push((i, a.columns[k], a.values[k]));
+                        } else if col < i {
+                            d -= a.values[k] * a.values[k] / pivot[col - first];
                         }
                     }
                     if !(d > 0.0 && d.is_finite()) {
                         d = a.values[a.diagonal[i]];
                     }
-                    inverse[local] = 1.0 / d;
+                    pivot[i - first] = d;
                 }
-            });
+                cross
+            })
+            .collect();
+        self.sqrt_pivot.clear();
+        self.sqrt_pivot.extend(self.pivot.iter().map(|d| d.sqrt()));
+        self.diagonal_excess.clear();
+        self.diagonal_excess
+            .extend((0..n).map(|i| a.values[a.diagonal[i]] - 2.0 * self.pivot[i]));
+        self.cross_offsets.clear();
+        self.cross_offsets.resize(n + 1, 0);
+        self.cross.clear();
+        for (row, col, value) in cross_per_block.into_iter().flatten() {
+            self.cross_offsets[row + 1] += 1;
+            self.cross.push((col, value));
+        }
+        for i in 0..n {
+            self.cross_offsets[i + 1] += self.cross_offsets[i];
+        }
     }
 
-    /// `z = M⁻¹ r`, block by block in parallel: forward sweep
-    /// `(D + L) y = r`, then `(D + Lᵀ) z = D y`.
-    fn precondition(&self, a: &SparseSymmetric, r: &[f64], z: &mut [f64]) {
+    /// `out = D̃^½ L̂⁻¹ v` with `L̂ = D̃ + L` (forward sweeps per block).
+    fn forward_scaled(&self, a: &SparseSymmetric, v: &[f64], out: &mut [f64]) {
         let starts = &self.block_starts;
-        let inverse_pivot = &self.inverse_pivot;
-        split_blocks(z, starts)
+        split_blocks(out, starts)
             .into_par_iter()
             .enumerate()
-            .for_each(|(b, zb)| {
-                let (first, end) = (starts[b], starts[b + 1]);
-                for i in first..end {
-                    let mut s = r[i];
-                    for k in a.row_offsets[i]..a.diagonal[i] {
-                        let col = a.columns[k] as usize;
-                        if col >= first {
-                            s -= a.values[k] * zb[col - first];
-                        }
+            .for_each(|(b, ob)| {
+                let first = starts[b];
+                for i in first..starts[b + 1] {
+                    let mut s = v[i];
+                    for k in lower_in_block(a, i, first) {
+                        s -= a.values[k] * ob[a.columns[k] as usize - first];
                     }
-                    zb[i - first] = s * inverse_pivot[i];
+                    ob[i - first] = s / self.pivot[i];
                 }
-                for i in (first..end).rev() {
-                    let mut s = 0.0;
-                    for k in a.diagonal[i] + 1..a.row_offsets[i + 1] {
-                        let col = a.columns[k] as usize;
-                        if col < end {
-                            s += a.values[k] * zb[col - first];
-                        }
-                    }
-                    zb[i - first] -= s * inverse_pivot[i];
+                for (local, o) in ob.iter_mut().enumerate() {
+                    *o *= self.sqrt_pivot[first + local];
                 }
             });
     }
 
-    /// Solves `A x = b` by preconditioned conjugate gradients starting from
-    /// the `x` given (warm start).
+    /// `out = Û⁻¹ D̃^½ v` with `Û = D̃ + U` (backward sweeps per block).
+    fn backward_scaled(&self, a: &SparseSymmetric, v: &[f64], out: &mut [f64]) {
+        let starts = &self.block_starts;
+        split_blocks(out, starts)
+            .into_par_iter()
+            .enumerate()
+            .for_each(|(b, ob)| {
+                let (first, end) = (starts[b], starts[b + 1]);
+                for i in (first..end).rev() {
+                    let mut s = self.sqrt_pivot[i] * v[i];
+                    for k in upper_in_block(a, i, end) {
+                        s -= a.values[k] * ob[a.columns[k] as usize - first];
+                    }
+                    ob[i - first] = s / self.pivot[i];
+                }
+            });
+    }
+
+    /// `Â v = D̃^½ L̂⁻¹ A Û⁻¹ D̃^½ v` by Eisenstat's trick: with
+    /// `A = L̂ + Û + (D - 2D̃) + C` (`C` the couplings between blocks),
+    /// `L̂⁻¹ A Û⁻¹ w = t + L̂⁻¹ (w + (D - 2D̃ + C) t)`, `t = Û⁻¹ w`: two
+    /// triangular sweeps and no separate product with `A`. Returns `v · Â v`.
+    fn apply_transformed(&mut self, a: &SparseSymmetric) -> f64 {
+        let mut scratch = std::mem::take(&mut self.scratch);
+        self.backward_scaled(a, &self.direction, &mut scratch);
+        let starts = &self.block_starts;
+        let v = &self.direction;
+        let t = &scratch;
+        let partials: Vec<f64> = split_blocks(&mut self.product, starts)
+            .into_par_iter()
+            .enumerate()
+            .map(|(b, ob)| {
+                let first = starts[b];
+                for i in first..starts[b + 1] {
+                    let mut s = self.sqrt_pivot[i] * v[i] + self.diagonal_excess[i] * t[i];
+                    for &(col, value) in
+                        &self.cross[self.cross_offsets[i]..self.cross_offsets[i + 1]]
+                    {
+                        s += value * t[col as usize];
+                    }
+                    for k in lower_in_block(a, i, first) {
+                        s -= a.values[k] * ob[a.columns[k] as usize - first];
+                    }
+                    ob[i - first] = s / self.pivot[i];
+                }
+                let mut partial = 0.0;
+                for (local, o) in ob.iter_mut().enumerate() {
+                    let i = first + local;
+                    *o = self.sqrt_pivot[i] * (t[i] + *o);
+                    partial += *o * v[i];
+                }
+                partial
+            })
+            .collect();
+        self.scratch = scratch;
+        partials.iter().sum()
+    }
+
+    /// Solves `A x = b` by conjugate gradients preconditioned with the block
+    /// DIC factorisation (Eisenstat's form), starting from the `x` given
+    /// (warm start). Convergence is checked on the true residual `b - A x`.
     pub fn solve(
         &mut self,
         a: &SparseSymmetric,
@@ -186,26 +289,8 @@ impl Iccg {
         limits: SolverLimits,
     ) -> SolveReport {
         let n = a.rows();
-        if n == 0 {
-            return SolveReport {
-                iterations: 0,
-                relative_residual: 0.0,
-                converged: true,
-            };
-        }
-        self.factorise(a, limits.preconditioner_blocks);
-        self.residual.resize(n, 0.0);
-        self.preconditioned.resize(n, 0.0);
-        self.direction.resize(n, 0.0);
-        self.product.resize(n, 0.0);
-
-        a.multiply(x, &mut self.product);
-        self.residual
-            .par_iter_mut()
-            .zip(b.par_iter().zip(&self.product))
-            .for_each(|(r, (bi, ai))| *r = bi - ai);
         let b_norm = dot(b, b).sqrt();
-        if b_norm == 0.0 {
+        if n == 0 || b_norm == 0.0 {
             x.iter_mut().for_each(|v| *v = 0.0);
             return SolveReport {
                 iterations: 0,
@@ -213,82 +298,113 @@ impl Iccg {
                 converged: true,
             };
         }
-        let mut residual_norm = dot(&self.residual, &self.residual).sqrt();
-        let mut preconditioned = std::mem::take(&mut self.preconditioned);
-        self.precondition(a, &self.residual, &mut preconditioned);
-        self.preconditioned = preconditioned;
-        self.direction.copy_from_slice(&self.preconditioned);
-        let mut rz = dot(&self.residual, &self.preconditioned);
-        let mut iterations = 0;
-        while iterations < limits.max_iterations
-            && (iterations < limits.min_iterations || residual_norm > limits.tolerance * b_norm)
-        {
-            // Fused passes over fixed row blocks (fewer parallel launches; the
-            // partial sums are added in block order, so the result does not
-            // depend on the thread count).
-            let direction = &self.direction;
-            let pap: f64 = self
-                .product
-                .par_chunks_mut(DOT_BLOCK)
-                .enumerate()
-                .map(|(c, chunk)| {
-                    let mut partial = 0.0;
-                    for (local, y) in chunk.iter_mut().enumerate() {
-                        let row = c * DOT_BLOCK + local;
-                        let range = a.row_offsets[row]..a.row_offsets[row + 1];
-                        *y = a.columns[range.clone()]
-                            .iter()
-                            .zip(&a.values[range])
-                            .map(|(&col, &v)| v * direction[col as usize])
-                            .sum();
-                        partial += *y * direction[row];
-                    }
-                    partial
-                })
-                .collect::<Vec<f64>>()
-                .iter()
-                .sum();
-            if !(pap > 0.0) || rz == 0.0 {
-                break;
-            }
-            let alpha = rz / pap;
-            let rr: f64 = x
-                .par_chunks_mut(DOT_BLOCK)
-                .zip(self.residual.par_chunks_mut(DOT_BLOCK))
-                .zip(self.direction.par_chunks(DOT_BLOCK))
-                .zip(self.product.par_chunks(DOT_BLOCK))
-                .map(|(((xc, rc), pc), apc)| {
-                    let mut partial = 0.0;
-                    for k in 0..xc.len() {
-                        xc[k] += alpha * pc[k];
-                        rc[k] -= alpha * apc[k];
-                        partial += rc[k] * rc[k];
-                    }
-                    partial
-                })
-                .collect::<Vec<f64>>()
-                .iter()
-                .sum();
-            residual_norm = rr.sqrt();
-            iterations += 1;
-            let mut preconditioned = std::mem::take(&mut self.preconditioned);
-            self.precondition(a, &self.residual, &mut preconditioned);
-            self.preconditioned = preconditioned;
-            let rz_next = dot(&self.residual, &self.preconditioned);
-            let beta = rz_next / rz;
-            rz = rz_next;
-            self.direction
-                .par_iter_mut()
-                .zip(&self.preconditioned)
-                .for_each(|(pi, zi)| *pi = zi + beta * *pi);
+        self.factorise(a, limits.preconditioner_blocks);
+        for v in [
+            &mut self.transformed,
+            &mut self.residual,
+            &mut self.direction,
+            &mut self.product,
+            &mut self.scratch,
+        ] {
+            v.clear();
+            v.resize(n, 0.0);
         }
-        let relative_residual = residual_norm / b_norm;
+
+        // x̂ = D̃^-½ Û x; b̂ = D̃^½ L̂⁻¹ b; r̂ = b̂ - Â x̂.
+        {
+            let starts = &self.block_starts;
+            let x_in: &[f64] = x;
+            split_blocks(&mut self.transformed, starts)
+                .into_par_iter()
+                .enumerate()
+                .for_each(|(blk, ob)| {
+                    let (first, end) = (starts[blk], starts[blk + 1]);
+                    for i in first..end {
+                        let mut s = self.pivot[i] * x_in[i];
+                        for k in upper_in_block(a, i, end) {
+                            s += a.values[k] * x_in[a.columns[k] as usize];
+                        }
+                        ob[i - first] = s / self.sqrt_pivot[i];
+                    }
+                });
+        }
+        let mut b_hat = vec![0.0; n];
+        self.forward_scaled(a, b, &mut b_hat);
+        let b_hat_norm = dot(&b_hat, &b_hat).sqrt();
+        self.direction.copy_from_slice(&self.transformed);
+        self.apply_transformed(a);
+        self.residual
+            .par_iter_mut()
+            .zip(b_hat.par_iter().zip(&self.product))
+            .for_each(|(r, (bh, ap))| *r = bh - ap);
+        let mut rr = dot(&self.residual, &self.residual);
+        self.direction.copy_from_slice(&self.residual);
+
+        let mut iterations = 0;
+        let mut target = limits.tolerance;
+        let relative_residual = loop {
+            while iterations < limits.max_iterations
+                && (iterations < limits.min_iterations || rr.sqrt() > target * b_hat_norm)
+            {
+                let pap = self.apply_transformed(a);
+                if !(pap > 0.0) || rr == 0.0 {
+                    break;
+                }
+                let alpha = rr / pap;
+                let rr_next: f64 = self
+                    .transformed
+                    .par_chunks_mut(DOT_BLOCK)
+                    .zip(self.residual.par_chunks_mut(DOT_BLOCK))
+                    .zip(self.direction.par_chunks(DOT_BLOCK))
+                    .zip(self.product.par_chunks(DOT_BLOCK))
+                    .map(|(((xc, rc), pc), qc)| {
+                        let mut partial = 0.0;
+                        for k in 0..xc.len() {
+                            xc[k] += alpha * pc[k];
+                            rc[k] -= alpha * qc[k];
+                            partial += rc[k] * rc[k];
+                        }
+                        partial
+                    })
+                    .collect::<Vec<f64>>()
+                    .iter()
+                    .sum();
+                let beta = rr_next / rr;
+                rr = rr_next;
+                iterations += 1;
+                self.direction
+                    .par_iter_mut()
+                    .zip(&self.residual)
+                    .for_each(|(p, r)| *p = r + beta * *p);
+            }
+            // x = Û⁻¹ D̃^½ x̂, and the true relative residual.
+            self.backward_scaled(a, &self.transformed, x);
+            a.multiply(x, &mut self.scratch);
+            let true_rr: f64 = dot_residual(b, &self.scratch);
+            let relative = true_rr.sqrt() / b_norm;
+            let stalled = rr == 0.0 || target < 1e-3 * limits.tolerance;
+            if relative <= limits.tolerance || iterations >= limits.max_iterations || stalled {
+                break relative;
+            }
+            // The transformed residual understated the true one: aim lower.
+            target *= (0.5 * limits.tolerance / relative).min(0.5);
+        };
         SolveReport {
             iterations,
             relative_residual,
             converged: relative_residual <= limits.tolerance,
         }
     }
+}
+
+/// `‖b - y‖²`, summed over fixed blocks in order.
+fn dot_residual(b: &[f64], y: &[f64]) -> f64 {
+    let partial: Vec<f64> = b
+        .par_chunks(DOT_BLOCK)
+        .zip(y.par_chunks(DOT_BLOCK))
+        .map(|(p, q)| p.iter().zip(q).map(|(u, v)| (u - v) * (u - v)).sum::<f64>())
+        .collect();
+    partial.iter().sum()
 }
 
 #[cfg(test)]
