@@ -25,7 +25,7 @@ fn hydrostatic_tank_settles_to_rho_g_h() {
     while !run.finished() {
         run.step().expect("step succeeds");
         let sim = run.sim();
-        if sim.time() > end - 0.2 && sim.steps() % 10 == 0 {
+        if sim.time() > end - 0.2 && sim.steps().is_multiple_of(10) {
             let p = sim.particles();
             let (mut sum, mut count) = (0.0, 0usize);
             for i in 0..p.len() {

@@ -347,7 +347,7 @@ impl Iccg {
                 && (iterations < limits.min_iterations || rr.sqrt() > target * b_hat_norm)
             {
                 let pap = self.apply_transformed(a);
-                if !(pap > 0.0) || rr == 0.0 {
+                if pap.is_nan() || pap <= 0.0 || rr == 0.0 {
                     break;
                 }
                 let alpha = rr / pap;

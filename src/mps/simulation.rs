@@ -473,7 +473,10 @@ impl Simulation {
             .iccg
             .solve(&self.matrix, &self.rhs, &mut self.solution, limits);
         phases.ppe_solve += t.elapsed();
-        if !(report.relative_residual <= self.settings.ppe_failure_residual) {
+        // A NaN residual fails too.
+        if report.relative_residual.is_nan()
+            || report.relative_residual > self.settings.ppe_failure_residual
+        {
             return Err(SimError::PressureSolve {
                 iterations: report.iterations,
                 residual: report.relative_residual,
@@ -614,16 +617,13 @@ impl Simulation {
             });
         let n = p.len();
         let radius = self.constants.laplacian.radius;
-        let mut reached = vec![false; n];
-        let mut stack: Vec<u32> = Vec::new();
-        let mut surface = 0;
-        for i in 0..n {
-            if p.condition[i] == PressureCondition::FreeSurface {
-                reached[i] = true;
-                stack.push(i as u32);
-                surface += 1;
-            }
-        }
+        let mut reached: Vec<bool> = p
+            .condition
+            .iter()
+            .map(|c| *c == PressureCondition::FreeSurface)
+            .collect();
+        let mut stack: Vec<u32> = (0..n as u32).filter(|&i| reached[i as usize]).collect();
+        let surface = stack.len();
         while let Some(i) = stack.pop() {
             let i = i as usize;
             let xi = p.position[i];
@@ -638,9 +638,9 @@ impl Simulation {
                 }
             }
         }
-        for i in 0..n {
-            if p.condition[i] == PressureCondition::Interior && !reached[i] {
-                p.condition[i] = PressureCondition::Excluded;
+        for (c, r) in p.condition.iter_mut().zip(&reached) {
+            if *c == PressureCondition::Interior && !r {
+                *c = PressureCondition::Excluded;
             }
         }
         surface
