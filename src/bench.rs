@@ -58,6 +58,7 @@ pub enum BenchError {
 }
 
 const DAM_BREAK: &str = include_str!("../cases/dam_break.toml");
+const WEDGE45: &str = include_str!("../cases/wedge45_drop.toml");
 const HYDROSTATIC: &str = include_str!("../cases/hydrostatic.toml");
 
 /// The standard scenes: dam break at a/l0 = 20 and 40, and a still tank
@@ -152,6 +153,52 @@ pub fn run_case(case: &BenchCase, threads: usize) -> Result<BenchResult, BenchEr
     })
 }
 
+/// Wall seconds per simulated second of the paper's 45° drop.
+#[derive(Clone, Debug, Serialize)]
+pub struct RealTimeResult {
+    /// Scene name.
+    pub case: String,
+    /// Solver threads.
+    pub threads: usize,
+    /// Simulated time run, s.
+    pub simulated: f64,
+    /// Median over windows of 0.05 s simulated time of wall s per simulated s.
+    pub median_wall_per_simulated: f64,
+    /// The same ratio over the whole run.
+    pub overall_wall_per_simulated: f64,
+}
+
+/// Runs `cases/wedge45_drop.toml` for `until` s of simulated time (the fall
+/// and the impact) on `threads` threads.
+pub fn wedge45_real_time(threads: usize, until: f64) -> Result<RealTimeResult, BenchError> {
+    let overrides = vec![format!("solver.threads={threads}")];
+    let file = CaseFile::parse(WEDGE45, "wedge45_drop", &overrides)?;
+    let scene = build_scene(&file, "wedge45_drop")?;
+    let mut sim = Simulation::new(scene.setup)?;
+    let window = 0.05;
+    let mut ratios = Vec::new();
+    let (mut window_wall, mut window_start) = (0.0, 0.0);
+    let mut total_wall = 0.0;
+    while sim.time() < until {
+        let stats = sim.step()?;
+        let wall = stats.phases.total().as_secs_f64();
+        window_wall += wall;
+        total_wall += wall;
+        if sim.time() - window_start >= window {
+            ratios.push(window_wall / (sim.time() - window_start));
+            window_wall = 0.0;
+            window_start = sim.time();
+        }
+    }
+    Ok(RealTimeResult {
+        case: "wedge45_drop".into(),
+        threads,
+        simulated: sim.time(),
+        median_wall_per_simulated: median(ratios),
+        overall_wall_per_simulated: total_wall / sim.time(),
+    })
+}
+
 /// Runs every standard scene on 1 and 2 threads, printing a table as it goes.
 pub fn run_standard(mut print: impl FnMut(&str)) -> Result<Vec<BenchResult>, BenchError> {
     print(&format!(
@@ -191,4 +238,24 @@ pub fn run_standard(mut print: impl FnMut(&str)) -> Result<Vec<BenchResult>, Ben
         }
     }
     Ok(results)
+}
+
+/// Everything `--bench` measures (`bench.json`).
+#[derive(Clone, Debug, Serialize)]
+pub struct BenchReport {
+    /// Per-step figures of the standard scenes.
+    pub steps: Vec<BenchResult>,
+    /// The 45° drop's real-time ratio.
+    pub wedge45: RealTimeResult,
+}
+
+/// The standard scenes, then the 45° drop's real-time ratio on 2 threads.
+pub fn run_all(mut print: impl FnMut(&str)) -> Result<BenchReport, BenchError> {
+    let steps = run_standard(&mut print)?;
+    let rt = wedge45_real_time(2, 0.3)?;
+    print(&format!(
+        "wedge45_drop, 2 threads, 0 to {:.2} s: {:.1} wall s per simulated s (median of 0.05 s windows; {:.1} overall)",
+        rt.simulated, rt.median_wall_per_simulated, rt.overall_wall_per_simulated
+    ));
+    Ok(BenchReport { steps, wedge45: rt })
 }

@@ -41,7 +41,7 @@ struct Cli {
 }
 
 fn bench(out: Option<&std::path::Path>) -> ExitCode {
-    let results = match mps_lab::bench::run_standard(|line| println!("{line}")) {
+    let results = match mps_lab::bench::run_all(|line| println!("{line}")) {
         Ok(r) => r,
         Err(e) => {
             eprintln!("error: benchmark failed: {e}");
