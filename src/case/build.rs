@@ -246,3 +246,65 @@ fn depth_inside_wedge(wedge: &Wedge, p: DVec2) -> f64 {
     let to_top = wedge.height() - p.y;
     to_right.min(to_left).min(to_top)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::mps::{CellGrid, KernelConstants, NeighbourList, operators::number_density};
+
+    /// Every fluid particle away from the free surface, the ones next to the
+    /// walls and in the corners included, has the full lattice number density
+    /// at the Laplacian radius: the wall and dummy layers leave no hole in
+    /// any neighbourhood (METHOD.md: check it with a test, not by counting).
+    #[test]
+    fn wall_layers_complete_every_neighbourhood_at_the_largest_radius() {
+        let text = include_str!("../../cases/hydrostatic.toml");
+        let case = CaseFile::parse(text, "hydrostatic", &[]).expect("case");
+        let scene = build_scene(&case, "hydrostatic").expect("scene");
+        let setup = &scene.setup;
+        let l0 = setup.l0;
+        let constants = KernelConstants::new(l0, 2.1 * l0, 4.0 * l0);
+        let radius = constants.laplacian.radius;
+        let positions = &setup.particles.position;
+        let mut grid = CellGrid::new(setup.domain, radius);
+        grid.rebuild(positions);
+        let mut list = NeighbourList::default();
+        grid.neighbour_list(positions, radius, &mut list);
+        let mut n = vec![0.0; positions.len()];
+        number_density(positions, &list, radius, |_| true, &mut n);
+        let depth = case.fluid_blocks[0].y_max;
+        let mut checked = 0;
+        for (i, kind) in setup.particles.kind.iter().enumerate() {
+            if *kind == ParticleKind::Fluid && positions[i].y < depth - radius {
+                assert!(
+                    (n[i] - constants.laplacian.n0).abs() < 1e-9,
+                    "fluid particle at {} has n = {} < n0 = {}",
+                    positions[i],
+                    n[i],
+                    constants.laplacian.n0
+                );
+                checked += 1;
+            }
+        }
+        assert!(checked > 500);
+        // One dummy layer fewer leaves holes next to the walls.
+        let thin =
+            CaseFile::parse(text, "hydrostatic", &["tank.dummy_layers=1".into()]).expect("case");
+        let thin = build_scene(&thin, "thin").expect("scene");
+        let positions = &thin.setup.particles.position;
+        grid.rebuild(positions);
+        grid.neighbour_list(positions, radius, &mut list);
+        let mut n = vec![0.0; positions.len()];
+        number_density(positions, &list, radius, |_| true, &mut n);
+        let holes = thin
+            .setup
+            .particles
+            .kind
+            .iter()
+            .enumerate()
+            .filter(|(i, k)| **k == ParticleKind::Fluid && positions[*i].y < depth - radius)
+            .filter(|(i, _)| n[*i] < constants.laplacian.n0 - 1e-9)
+            .count();
+        assert!(holes > 0, "the check must see a missing layer");
+    }
+}
