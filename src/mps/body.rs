@@ -27,12 +27,19 @@ pub struct BodyShape {
     pub offsets: Vec<DVec2>,
     /// Kind of each particle (surface or interior).
     pub kinds: Vec<ParticleKind>,
-    /// Outward unit normal of the face a surface particle belongs to; zero for interior ones.
+    /// Outward normal of the face a surface particle stands for: the face's
+    /// unit normal, or for the keel particle, which stands for both sloping
+    /// faces, the mean of theirs; zero for interior particles.
     pub normals: Vec<DVec2>,
-    /// Face length a surface particle stands for, m (face length / its particle count); 0 for interior.
+    /// Face length a surface particle stands for, m (face length / its
+    /// particle count, the keel particle counting half on each sloping
+    /// face); 0 for interior.
     pub face_lengths: Vec<f64>,
     /// Corners of the outline, body frame, m (for drawing).
     pub outline: Vec<DVec2>,
+    /// Depth of the surface particles behind the face they stand for, m
+    /// (`l0/2`): the fluid's pressure on the face is extrapolated over it.
+    pub surface_depth: f64,
 }
 
 /// A symmetric wedge, keel down: deadrise angle `β` (rad) between each face
@@ -68,70 +75,125 @@ impl Wedge {
         d * d / self.deadrise.tan()
     }
 
-    /// Particles on the lattice of spacing `l0` (m) filling the wedge to a
-    /// depth of `1 + interior_layers` spacings from its faces: lattice points
-    /// `(i l0, (j + ½) l0)` inside the triangle; those closer than `l0` to a
-    /// face are surface particles, the next `interior_layers` spacings are
-    /// interior (number density only). The lattice is symmetric about the
-    /// keel line, so the keel has one particle, no gap and no overlap.
+    /// Particles of spacing `l0` (m) lining the wedge to a depth of
+    /// `1 + interior_layers` spacings, in layers that follow its faces:
+    /// layer `j` lies `(j + ½) l0` inside each face, its particles `l0`
+    /// apart along the face, starting from one particle on the keel line
+    /// (`x = 0`, at height `(j + ½) l0 / cos β`). Layer 0 holds the surface
+    /// particles (in the pressure equation), the others are interior
+    /// (number density only). A particle belongs to the face it is nearest;
+    /// near the keel and the chines, where two faces' layers meet, a
+    /// particle closer than `0.7 l0` to one already placed is left out.
+    ///
+    /// Why not the fluid's square lattice: cut by a sloping face, it leaves
+    /// the surface particles at depths anywhere in `(0, l0)`, a staircase;
+    /// wetted ones then see uneven neighbourhoods, many fall below the
+    /// free-surface threshold `β n0` and get `P = 0` while the water on them
+    /// is under pressure, and the integrated force comes out low.
     pub fn particles(&self, l0: f64, interior_layers: usize) -> BodyShape {
         let (sin_b, cos_b) = self.deadrise.sin_cos();
         let height = self.height();
         let half = 0.5 * self.breadth;
-        let thickness = (1 + interior_layers) as f64 * l0;
+        let along_right = DVec2::new(cos_b, sin_b);
+        let inward_right = DVec2::new(-sin_b, cos_b);
         let right_normal = DVec2::new(sin_b, -cos_b);
         let left_normal = DVec2::new(-sin_b, -cos_b);
-        let top_normal = DVec2::Y;
+        let keel_normal = 0.5 * (right_normal + left_normal);
+        let normals = [right_normal, left_normal, DVec2::Y, keel_normal];
+        let depths = |p: DVec2| {
+            [
+                p.y * cos_b - p.x * sin_b,
+                p.y * cos_b + p.x * sin_b,
+                height - p.y,
+            ]
+        };
+        let min_spacing_sq = (0.7 * l0) * (0.7 * l0);
         let mut shape = BodyShape {
             outline: vec![
                 DVec2::ZERO,
                 DVec2::new(half, height),
                 DVec2::new(-half, height),
             ],
+            surface_depth: 0.5 * l0,
             ..BodyShape::default()
         };
+        // Face of each particle: 0 right, 1 left, 2 top, 3 keel (both sloping faces).
         let mut face_of = Vec::new();
-        let columns = (half / l0).ceil() as i64 + 1;
-        let rows = (height / l0).ceil() as i64 + 1;
-        for j in 0..rows {
+        let mirror = |p: DVec2| DVec2::new(-p.x, p.y);
+        for layer in 0..=interior_layers {
+            let offset = (layer as f64 + 0.5) * l0;
+            let kind = if layer == 0 {
+                ParticleKind::BodySurface
+            } else {
+                ParticleKind::BodyInterior
+            };
+            let mut candidates = Vec::new();
+            let keel_point = DVec2::new(0.0, offset / cos_b);
+            candidates.push((keel_point, 3));
+            let first = offset * self.deadrise.tan();
+            for k in 1.. {
+                let p = along_right * (first + k as f64 * l0) + inward_right * offset;
+                if depths(p)[2] < offset {
+                    break;
+                }
+                candidates.push((p, 0));
+                candidates.push((mirror(p), 1));
+            }
+            let y = height - offset;
+            let columns = (half / l0).ceil() as i64;
             for i in -columns..=columns {
-                let p = DVec2::new(i as f64 * l0, (j as f64 + 0.5) * l0);
-                let to_right = p.y * cos_b - p.x * sin_b;
-                let to_left = p.y * cos_b + p.x * sin_b;
-                let to_top = height - p.y;
-                let depth = to_right.min(to_left).min(to_top);
-                if depth <= 0.0 || depth >= thickness {
+                let p = DVec2::new(i as f64 * l0, y);
+                let d = depths(p);
+                if offset < d[0] && offset < d[1] {
+                    candidates.push((p, 2));
+                }
+            }
+            for (p, face) in candidates {
+                let d = depths(p);
+                let inside = d.iter().all(|&d| d > 0.0);
+                let crowded = shape
+                    .offsets
+                    .iter()
+                    .any(|q| q.distance_squared(p) < min_spacing_sq);
+                if !inside || crowded {
                     continue;
                 }
                 shape.offsets.push(p);
-                if depth < l0 {
-                    let face = if depth == to_top {
-                        2
-                    } else if to_right <= to_left {
-                        0
-                    } else {
-                        1
-                    };
+                shape.kinds.push(kind);
+                if layer == 0 {
                     face_of.push(Some(face));
-                    shape.kinds.push(ParticleKind::BodySurface);
-                    shape
-                        .normals
-                        .push([right_normal, left_normal, top_normal][face]);
+                    shape.normals.push(normals[face]);
                 } else {
                     face_of.push(None);
-                    shape.kinds.push(ParticleKind::BodyInterior);
                     shape.normals.push(DVec2::ZERO);
                 }
             }
         }
-        let lengths = [self.face_length(), self.face_length(), self.breadth];
-        let mut counts = [0usize; 3];
+        // Each sloping face's length is shared by its particles and half of
+        // the keel particle's; the keel particle stands for a share of each
+        // face, with the mean of their normals.
+        let mut counts = [0.0f64; 3];
         for f in face_of.iter().flatten() {
-            counts[*f] += 1;
+            match f {
+                3 => {
+                    counts[0] += 0.5;
+                    counts[1] += 0.5;
+                }
+                f => counts[*f] += 1.0,
+            }
         }
+        let share = [
+            self.face_length() / counts[0].max(1.0),
+            self.face_length() / counts[1].max(1.0),
+            self.breadth / counts[2].max(1.0),
+        ];
         shape.face_lengths = face_of
             .iter()
-            .map(|f| f.map_or(0.0, |f| lengths[f] / counts[f].max(1) as f64))
+            .map(|f| match f {
+                None => 0.0,
+                Some(3) => share[0],
+                Some(f) => share[*f],
+            })
             .collect();
         shape
     }
@@ -156,8 +218,12 @@ pub struct RigidBody {
     /// Vertical acceleration of the last step, m/s².
     pub acceleration: f64,
     /// Fluid force of the last step, N per metre of span:
-    /// `F = Σ_k P_k s_k (-n_k)` over the surface particles `k`, with `s_k` the
-    /// face length the particle stands for and `n_k` the face's outward normal.
+    /// `F = Σ_k P_k^face s_k (-n_k)` over the surface particles `k`, with `s_k`
+    /// the face length the particle stands for and `n_k` the face's outward
+    /// normal. `P_k^face` is the particle's pressure carried from its centre,
+    /// `δ = l0/2` behind the face, out to the face with the pressure gradient
+    /// a rigid wall imposes on the water, `∇P·n = ρ (g - a_body)·n`:
+    /// `P_k^face = P_k + ρ δ (g - a_body)·n_k`, on wetted particles (`P_k > 0`).
     pub fluid_force: DVec2,
 }
 
@@ -186,29 +252,48 @@ mod tests {
     use super::*;
 
     #[test]
-    fn wedge_particles_have_no_duplicates_and_a_single_keel() {
+    fn wedge_particles_are_spaced_and_have_a_single_keel() {
         for deg in [5.0f64, 30.0, 45.0, 60.0, 85.0] {
             let w = Wedge {
                 deadrise: deg.to_radians(),
                 breadth: 0.3,
             };
-            let shape = w.particles(0.01, 2);
-            let mut keys: Vec<(i64, i64)> = shape
+            let l0 = 0.01;
+            let shape = w.particles(l0, 2);
+            for (i, p) in shape.offsets.iter().enumerate() {
+                for q in &shape.offsets[i + 1..] {
+                    assert!(p.distance(*q) >= 0.7 * l0 - 1e-12, "{deg}°: {p} and {q} crowd");
+                }
+            }
+            let lowest = shape
                 .offsets
                 .iter()
-                .map(|p| ((p.x / 0.001).round() as i64, (p.y / 0.001).round() as i64))
-                .collect();
-            let n = keys.len();
-            keys.sort_unstable();
-            keys.dedup();
-            assert_eq!(keys.len(), n, "{deg}°: overlapping particles");
-            let lowest: Vec<_> = shape.offsets.iter().filter(|p| p.y < 0.01).collect();
-            assert!(
-                lowest.iter().any(|p| p.x == 0.0),
-                "{deg}°: keel particle missing"
-            );
+                .min_by(|a, b| a.y.total_cmp(&b.y))
+                .expect("particles");
+            assert_eq!(lowest.x, 0.0, "{deg}°: the lowest particle is off the keel line");
             assert!(shape.kinds.contains(&ParticleKind::BodySurface));
         }
+    }
+
+    #[test]
+    fn surface_particles_lie_half_a_spacing_inside_their_face() {
+        let w = Wedge {
+            deadrise: 30f64.to_radians(),
+            breadth: 0.4,
+        };
+        let l0 = 0.01;
+        let shape = w.particles(l0, 2);
+        let (sin_b, cos_b) = w.deadrise.sin_cos();
+        let mut on_right_face = 0;
+        for (k, p) in shape.offsets.iter().enumerate() {
+            if shape.kinds[k] == ParticleKind::BodySurface && shape.normals[k].x > 0.0 {
+                let depth = p.y * cos_b - p.x * sin_b;
+                assert!((depth - 0.5 * l0).abs() < 1e-12, "depth {depth} at {p}");
+                on_right_face += 1;
+            }
+        }
+        // The face is 0.231 m long: about 23 particles l0 apart.
+        assert!((20..=24).contains(&on_right_face), "{on_right_face}");
     }
 
     #[test]

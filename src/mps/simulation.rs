@@ -811,16 +811,22 @@ impl Simulation {
             });
     }
 
-    /// Fluid force on the body from its surface particles' pressures, then
-    /// its motion: for free fall `a = F_y/M - g`, `V^{n+1} = V^n + Δt a`,
+    /// Fluid force on the body from its surface particles' pressures, each
+    /// carried out to the face (see [`RigidBody::fluid_force`]; the body's
+    /// acceleration is the last step's), then its motion: for free fall
+    /// `a = F_y/M - g`, `V^{n+1} = V^n + Δt a`,
     /// `y^{n+1} = y^n + Δt (V^n + V^{n+1})/2` (exact for constant force).
     fn move_body(&mut self, dt: f64) {
         let Some(body) = &mut self.body else { return };
         let p = &self.particles;
+        let wall_gradient = (self.fluid.gravity - DVec2::new(0.0, body.acceleration))
+            * (self.fluid.density * body.shape.surface_depth);
         let mut force = DVec2::ZERO;
         for (k, i) in body.particle_range().enumerate() {
-            if p.kind[i] == ParticleKind::BodySurface {
-                force -= body.shape.normals[k] * (p.pressure[i] * body.shape.face_lengths[k]);
+            if p.kind[i] == ParticleKind::BodySurface && p.pressure[i] > 0.0 {
+                let normal = body.shape.normals[k];
+                let face_pressure = p.pressure[i] + wall_gradient.dot(normal);
+                force -= normal * (face_pressure * body.shape.face_lengths[k]);
             }
         }
         body.fluid_force = force;

@@ -1,0 +1,181 @@
+//! A 30° wedge entering still water at a constant V = 1 m/s
+//! (`cases/wedge30_constant_velocity.toml`), against Wagner's (1932)
+//! similarity theory (`/work/shared/reference/VALIDATION.md` §3):
+//! `F/(ρ V³ t) = (π³/4) cot²β = 23.26`, `Cp_max = ((π/2) cot β)² = 7.40`,
+//! `c(t) = (π/2) V t cot β`, t from the keel touching the water.
+//!
+//! Window: 0.01..0.04 s after contact, where Wagner's wetted half-width
+//! grows from 0.027 to 0.109 m: several spacings wide, and at most a fifth
+//! of the tank's half-width (0.5 m) and a third of the depth (0.3 m), so
+//! the tank hardly matters yet.
+//!
+//! - Force coefficient: least-squares fit of `F_y = C_F ρ V³ t` (through
+//!   the origin) over the window; must lie in 0.6..1.05 of Wagner's (the
+//!   exact nonlinear solution lies below Wagner, MPS smooths the peak).
+//! - Peak pressure: each surface particle of the right face is binned by
+//!   `ξ = x/c_Wagner(t)` (bins 0.1 wide), its pressure time-averaged per bin
+//!   over the window; the largest bin mean, over `½ρV²`, must lie within
+//!   30 % of Wagner's 7.40. (The per-step maximum over particles is not
+//!   used: it is the maximum of MPS's pressure noise, biased high.)
+//! - Wetted half-width (the `wetted_half_width` probe, jet root included):
+//!   linear in t, a least-squares line with R² > 0.95 and a positive slope.
+//!
+//! The test runs `l0 = 5 mm` (about 10-20 s on 2 cores); the ignored test
+//! runs `l0 = 2.5 mm` (about 4 min): `cargo test --release --test
+//! wedge_wagner -- --ignored --nocapture`.
+
+use std::f64::consts::{FRAC_PI_2, PI};
+use std::path::Path;
+
+use mps_lab::case::CaseFile;
+use mps_lab::mps::{ParticleKind, PressureCondition};
+use mps_lab::run::Run;
+
+/// Window start and end, s after the keel touches the water.
+const WINDOW: (f64, f64) = (0.01, 0.04);
+/// Width of the `ξ = x/c` bins of the pressure profile.
+const BIN: f64 = 0.1;
+/// Bins over `0 ≤ ξ < 1.5`.
+const BINS: usize = 15;
+
+/// What one run measured.
+struct Coefficients {
+    force: f64,
+    peak_pressure: f64,
+    peak_at: f64,
+    width_slope: f64,
+    width_r2: f64,
+    wagner_width_slope: f64,
+}
+
+fn measure(l0: f64) -> Coefficients {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("cases/wedge30_constant_velocity.toml");
+    let overrides = [format!("solver.l0={l0}")];
+    let case = CaseFile::load(&path, &overrides).expect("the case file is valid");
+    let rho = case.fluid.density;
+    let mut run = Run::new(case, "wedge30_constant_velocity.toml").expect("the scene builds");
+    let body = run.sim().body().expect("the case has a wedge").clone();
+    let speed = -body.velocity;
+    let contact = (body.keel.y - run.water_level()) / speed;
+    let beta = body.wedge.deadrise;
+    let wagner_width_slope = FRAC_PI_2 * speed / beta.tan();
+    let right_normal = glam::DVec2::new(beta.sin(), -beta.cos());
+
+    let (mut force_t, mut t_t) = (0.0, 0.0);
+    let mut bins = vec![(0.0, 0.0); BINS];
+    let mut widths = Vec::new();
+    let width_column = run
+        .history()
+        .column("wetted_half_width")
+        .expect("a wetted-width probe");
+    while run.sim().time() < contact + WINDOW.1 {
+        let stats = run.step().expect("the constant-velocity entry runs");
+        let t = run.sim().time() - contact;
+        if t < WINDOW.0 {
+            continue;
+        }
+        let sim = run.sim();
+        let body = sim.body().expect("wedge");
+        force_t += body.fluid_force.y * t * stats.dt;
+        t_t += t * t * stats.dt;
+        let row = run.history().rows.last().expect("a row per step");
+        widths.push((t, row[width_column]));
+        let c = wagner_width_slope * t;
+        let p = sim.particles();
+        for (k, i) in body.particle_range().enumerate() {
+            if p.kind[i] != ParticleKind::BodySurface || body.shape.normals[k] != right_normal {
+                continue;
+            }
+            let pressure = if p.condition[i] == PressureCondition::Interior {
+                p.pressure[i]
+            } else {
+                0.0
+            };
+            let xi = (p.position[i].x - body.keel.x) / c;
+            let bin = (xi / BIN) as usize;
+            if bin < BINS {
+                bins[bin].0 += pressure * stats.dt;
+                bins[bin].1 += stats.dt;
+            }
+        }
+    }
+    let force = force_t / t_t / (rho * speed.powi(3));
+    let dynamic = 0.5 * rho * speed * speed;
+    let (peak_bin, peak_pressure) = bins
+        .iter()
+        .map(|(sum, time)| if *time > 0.0 { sum / time / dynamic } else { 0.0 })
+        .enumerate()
+        .fold((0, 0.0), |best, (i, cp)| if cp > best.1 { (i, cp) } else { best });
+    let (width_slope, width_r2) = linear_fit(&widths);
+    Coefficients {
+        force,
+        peak_pressure,
+        peak_at: (peak_bin as f64 + 0.5) * BIN,
+        width_slope,
+        width_r2,
+        wagner_width_slope,
+    }
+}
+
+/// Least-squares line through `(t, c)`: slope and R².
+fn linear_fit(points: &[(f64, f64)]) -> (f64, f64) {
+    let n = points.len() as f64;
+    let mean_t = points.iter().map(|p| p.0).sum::<f64>() / n;
+    let mean_c = points.iter().map(|p| p.1).sum::<f64>() / n;
+    let (mut stc, mut stt, mut scc) = (0.0, 0.0, 0.0);
+    for (t, c) in points {
+        stc += (t - mean_t) * (c - mean_c);
+        stt += (t - mean_t).powi(2);
+        scc += (c - mean_c).powi(2);
+    }
+    (stc / stt, stc * stc / (stt * scc))
+}
+
+fn check(l0: f64) {
+    let beta = 30f64.to_radians();
+    let wagner_force = PI.powi(3) / 4.0 / beta.tan().powi(2);
+    let wagner_cp = (FRAC_PI_2 / beta.tan()).powi(2);
+    let m = measure(l0);
+    let force_ratio = m.force / wagner_force;
+    let cp_ratio = m.peak_pressure / wagner_cp;
+    println!(
+        "l0 = {l0} m, window {:?} s: F/(rho V^3 t) = {:.2} ({force_ratio:.3} of Wagner's {wagner_force:.2}); \
+         peak Cp = {:.2} at x/c = {:.2} ({cp_ratio:.3} of {wagner_cp:.2}); \
+         dc/dt = {:.3} m/s ({:.3} of Wagner's {:.3}), R^2 = {:.4}",
+        WINDOW,
+        m.force,
+        m.peak_pressure,
+        m.peak_at,
+        m.width_slope,
+        m.width_slope / m.wagner_width_slope,
+        m.wagner_width_slope,
+        m.width_r2
+    );
+    assert!(
+        (0.6..=1.05).contains(&force_ratio),
+        "force coefficient {:.2} is {force_ratio:.3} of Wagner's",
+        m.force
+    );
+    assert!(
+        (cp_ratio - 1.0).abs() <= 0.3,
+        "peak pressure coefficient {:.2} is {cp_ratio:.3} of Wagner's",
+        m.peak_pressure
+    );
+    assert!(
+        m.width_slope > 0.0 && m.width_r2 > 0.95,
+        "wetted half-width not linear in t: slope {} m/s, R^2 {}",
+        m.width_slope,
+        m.width_r2
+    );
+}
+
+#[test]
+fn wedge30_entry_follows_wagner_at_5mm() {
+    check(0.005);
+}
+
+#[test]
+#[ignore = "about 4 minutes on 2 cores; run with --ignored"]
+fn wedge30_entry_follows_wagner_at_2_5mm() {
+    check(0.0025);
+}
