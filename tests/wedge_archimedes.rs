@@ -4,7 +4,7 @@
 //! cross-section below the still-water level `h`.
 //!
 //! Case `cases/wedge45_archimedes.toml`: 45° wedge, keel 0.1 m below the
-//! nominal level 0.3 m, `l0 = 0.01 m`, 2 s simulated (about 25-40 s of wall
+//! nominal level 0.3 m, `l0 = 0.01 m`, 2 s simulated (about 30-60 s of wall
 //! time on 2 cores). MPS pressure is noisy step to step (±50 % on the
 //! force) and the tank sloshes gently after the start, so force and level
 //! are averaged over 0.5..2.0 s, after the start-up transient (the removed
@@ -12,11 +12,14 @@
 //!
 //! The still-water level is measured, not assumed: MPS water loses its
 //! initial lattice order and stands about 2 % higher than the block it was
-//! made from (here ~7 mm), and its pressure follows the level it stands at
-//! (`y + P/(ρ g)` in open water gives the same level). Against the nominal
-//! 0.3 m the force reads about 10 % high (`A ∝ d²`); that figure is
-//! printed. The level rise itself is bounded below (3 % of the depth) so a
-//! fluid that swells goes noticed.
+//! made from (here ~7 mm), and its pressure follows the level it stands at.
+//! `h` is the hydrostatic level of the open water, `y + P/(ρ g)` averaged
+//! over twelve points 0.25 m or more from the wedge: the level the pressure
+//! field, which is what loads the wedge, corresponds to. The free-surface
+//! probes (`max y + l0/2`, ±l0/2 by construction) agree within about 1 mm,
+//! and bound the rise (3 % of the depth) so a fluid that swells goes
+//! noticed. Against the nominal 0.3 m the force reads about 10 % high
+//! (`A ∝ d²`); all three ratios are printed.
 
 use std::path::Path;
 
@@ -46,10 +49,13 @@ fn fixed_wedge_carries_the_weight_of_the_displaced_water() {
         .collect();
     assert_eq!(levels.len(), 4, "the case has four water-height probes");
 
-    // A pressure point in open water: the level its pressure implies.
-    let open_water = glam::DVec2::new(0.1, 0.1);
-    let (mut impulse, mut level_time, mut pressure_level_time, mut duration) =
-        (0.0, 0.0, 0.0, 0.0);
+    // Points in open water, left and right of the wedge: the level their
+    // pressure implies.
+    let open_water: Vec<glam::DVec2> = [0.05, 0.1, 0.7, 0.75]
+        .iter()
+        .flat_map(|&x| [0.05, 0.1, 0.15].map(|y| glam::DVec2::new(x, y)))
+        .collect();
+    let (mut impulse, mut level_time, mut pressure_level_time, mut duration) = (0.0, 0.0, 0.0, 0.0);
     while !run.finished() {
         let stats = run.step().expect("the fixed wedge runs without failure");
         if run.sim().time() <= SETTLED {
@@ -59,23 +65,28 @@ fn fixed_wedge_carries_the_weight_of_the_displaced_water() {
         let row = run.history().rows.last().expect("a row per step");
         let level = levels.iter().map(|&c| row[c]).sum::<f64>() / levels.len() as f64;
         level_time += level * stats.dt;
-        let p = point_pressure(run.sim(), open_water, |k| k == ParticleKind::Fluid);
-        pressure_level_time += (open_water.y + p / (rho * g)) * stats.dt;
+        let pressure_level = open_water
+            .iter()
+            .map(|&x| x.y + point_pressure(run.sim(), x, |k| k == ParticleKind::Fluid) / (rho * g))
+            .sum::<f64>()
+            / open_water.len() as f64;
+        pressure_level_time += pressure_level * stats.dt;
         duration += stats.dt;
     }
     assert!(duration > 0.9 * (end_time - SETTLED));
     let mean_force = impulse / duration;
     let level = level_time / duration;
     let pressure_level = pressure_level_time / duration;
-    let buoyancy = rho * g * body.wedge.area_below(level - body.keel.y);
-    let nominal_buoyancy = rho * g * body.wedge.area_below(nominal_level - body.keel.y);
+    let buoyancy_at = |h: f64| rho * g * body.wedge.area_below(h - body.keel.y);
+    let buoyancy = buoyancy_at(pressure_level);
     let ratio = mean_force / buoyancy;
     println!(
         "Archimedes: mean F_y {mean_force:.2} N/m over {SETTLED}..{end_time} s; \
-         still-water level {level:.4} m (nominal {nominal_level:.4} m, from open-water pressure \
-         {pressure_level:.4} m); rho g A {buoyancy:.2} N/m, ratio {ratio:.4}; \
-         against the nominal level {nominal_buoyancy:.2} N/m, ratio {:.4}",
-        mean_force / nominal_buoyancy
+         hydrostatic level of the open water {pressure_level:.4} m: rho g A {buoyancy:.2} N/m, \
+         ratio {ratio:.4}; free-surface probes {level:.4} m: ratio {:.4}; \
+         nominal level {nominal_level:.4} m: ratio {:.4}",
+        mean_force / buoyancy_at(level),
+        mean_force / buoyancy_at(nominal_level)
     );
     let depth = nominal_level;
     assert!(

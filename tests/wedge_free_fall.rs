@@ -68,11 +68,7 @@ fn drop_run() -> &'static DropRun {
             .map(str::to_string)
             .collect();
         let rows = lines
-            .map(|l| {
-                l.split(',')
-                    .map(|v| v.parse().expect("a number"))
-                    .collect()
-            })
+            .map(|l| l.split(',').map(|v| v.parse().expect("a number")).collect())
             .collect();
         DropRun {
             summary,

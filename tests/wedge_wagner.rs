@@ -103,9 +103,18 @@ fn measure(l0: f64) -> Coefficients {
     let dynamic = 0.5 * rho * speed * speed;
     let (peak_bin, peak_pressure) = bins
         .iter()
-        .map(|(sum, time)| if *time > 0.0 { sum / time / dynamic } else { 0.0 })
+        .map(|(sum, time)| {
+            if *time > 0.0 {
+                sum / time / dynamic
+            } else {
+                0.0
+            }
+        })
         .enumerate()
-        .fold((0, 0.0), |best, (i, cp)| if cp > best.1 { (i, cp) } else { best });
+        .fold(
+            (0, 0.0),
+            |best, (i, cp)| if cp > best.1 { (i, cp) } else { best },
+        );
     let (width_slope, width_r2) = linear_fit(&widths);
     Coefficients {
         force,

@@ -262,7 +262,10 @@ mod tests {
             let shape = w.particles(l0, 2);
             for (i, p) in shape.offsets.iter().enumerate() {
                 for q in &shape.offsets[i + 1..] {
-                    assert!(p.distance(*q) >= 0.7 * l0 - 1e-12, "{deg}°: {p} and {q} crowd");
+                    assert!(
+                        p.distance(*q) >= 0.7 * l0 - 1e-12,
+                        "{deg}°: {p} and {q} crowd"
+                    );
                 }
             }
             let lowest = shape
@@ -270,7 +273,10 @@ mod tests {
                 .iter()
                 .min_by(|a, b| a.y.total_cmp(&b.y))
                 .expect("particles");
-            assert_eq!(lowest.x, 0.0, "{deg}°: the lowest particle is off the keel line");
+            assert_eq!(
+                lowest.x, 0.0,
+                "{deg}°: the lowest particle is off the keel line"
+            );
             assert!(shape.kinds.contains(&ParticleKind::BodySurface));
         }
     }
