@@ -21,7 +21,7 @@
 //!   linear in t, a least-squares line with R² > 0.95 and a positive slope.
 //!
 //! The test runs `l0 = 5 mm` (about 10-20 s on 2 cores); the ignored test
-//! runs `l0 = 2.5 mm` (about 4 min): `cargo test --release --test
+//! runs `l0 = 2.5 mm` (about 7 min): `cargo test --release --test
 //! wedge_wagner -- --ignored --nocapture`.
 
 use std::f64::consts::{FRAC_PI_2, PI};
@@ -184,7 +184,7 @@ fn wedge30_entry_follows_wagner_at_5mm() {
 }
 
 #[test]
-#[ignore = "about 4 minutes on 2 cores; run with --ignored"]
+#[ignore = "about 7 minutes on 2 cores; run with --ignored"]
 fn wedge30_entry_follows_wagner_at_2_5mm() {
     check(0.0025);
 }
