@@ -31,9 +31,10 @@ pub struct BodyShape {
     /// unit normal, or for the keel particle, which stands for both sloping
     /// faces, the mean of theirs; zero for interior particles.
     pub normals: Vec<DVec2>,
-    /// Face length a surface particle stands for, m (face length / its
-    /// particle count, the keel particle counting half on each sloping
-    /// face); 0 for interior.
+    /// Face length a surface particle stands for, m: the stretch of its face
+    /// between the midpoints to its neighbours along it, the end ones
+    /// reaching the keel and the chines (the keel particle: a stretch of each
+    /// sloping face); 0 for interior.
     pub face_lengths: Vec<f64>,
     /// Corners of the outline, body frame, m (for drawing).
     pub outline: Vec<DVec2>,
@@ -136,6 +137,11 @@ impl Wedge {
                 if depths(p)[2] < offset {
                     break;
                 }
+                if 2.0 * p.x < 0.7 * l0 {
+                    // Too close to its mirror image (steep wedges): the
+                    // keel particle covers this stretch, on both sides alike.
+                    continue;
+                }
                 candidates.push((p, 0));
                 candidates.push((mirror(p), 1));
             }
@@ -169,32 +175,37 @@ impl Wedge {
                 }
             }
         }
-        // Each sloping face's length is shared by its particles and half of
-        // the keel particle's; the keel particle stands for a share of each
-        // face, with the mean of their normals.
-        let mut counts = [0.0f64; 3];
-        for f in face_of.iter().flatten() {
-            match f {
-                3 => {
-                    counts[0] += 0.5;
-                    counts[1] += 0.5;
-                }
-                f => counts[*f] += 1.0,
+        // Each surface particle stands for the stretch of its face between
+        // the midpoints to its neighbours along it, the end ones reaching the
+        // keel and the chines; the keel particle for a stretch of each
+        // sloping face.
+        let mut lengths = vec![0.0; face_of.len()];
+        let faces = [
+            (0, along_right, 0.0, self.face_length()),
+            (1, mirror(along_right), 0.0, self.face_length()),
+            (2, DVec2::X, -half, half),
+        ];
+        for (face, direction, start, end) in faces {
+            let mut members: Vec<(f64, usize)> = face_of
+                .iter()
+                .enumerate()
+                .filter(|(_, f)| **f == Some(face) || (face < 2 && **f == Some(3)))
+                .map(|(k, _)| (shape.offsets[k].dot(direction), k))
+                .collect();
+            members.sort_by(|a, b| a.0.total_cmp(&b.0));
+            for (m, &(along, k)) in members.iter().enumerate() {
+                let low = if m == 0 {
+                    start
+                } else {
+                    0.5 * (members[m - 1].0 + along)
+                };
+                let high = members
+                    .get(m + 1)
+                    .map_or(end, |next| 0.5 * (along + next.0));
+                lengths[k] += (high - low).max(0.0);
             }
         }
-        let share = [
-            self.face_length() / counts[0].max(1.0),
-            self.face_length() / counts[1].max(1.0),
-            self.breadth / counts[2].max(1.0),
-        ];
-        shape.face_lengths = face_of
-            .iter()
-            .map(|f| match f {
-                None => 0.0,
-                Some(3) => share[0],
-                Some(f) => share[*f],
-            })
-            .collect();
+        shape.face_lengths = lengths;
         shape
     }
 }
@@ -239,6 +250,27 @@ impl RigidBody {
             BodyMotion::FreeFall { mass_per_metre } => Some(mass_per_metre),
             _ => None,
         }
+    }
+
+    /// Fluid force on the body, N per metre of span (see
+    /// [`RigidBody::fluid_force`]), from the pressures (Pa) of its particles,
+    /// `pressures[k]` for body particle `k` (interior ones are ignored), the
+    /// fluid's density ρ (kg/m³) and gravity g (m/s²), with the body's
+    /// present acceleration: `F = Σ_k (P_k + ρ δ (g - a)·n_k) s_k (-n_k)`
+    /// over wetted surface particles (`P_k > 0`), `δ` the surface depth.
+    pub fn pressure_force(&self, pressures: &[f64], density: f64, gravity: DVec2) -> DVec2 {
+        let shape = &self.shape;
+        let wall_gradient =
+            (gravity - DVec2::new(0.0, self.acceleration)) * (density * shape.surface_depth);
+        let mut force = DVec2::ZERO;
+        for (k, &pressure) in pressures.iter().enumerate() {
+            if shape.kinds[k] == ParticleKind::BodySurface && pressure > 0.0 {
+                let normal = shape.normals[k];
+                let face_pressure = pressure + wall_gradient.dot(normal);
+                force -= normal * (face_pressure * shape.face_lengths[k]);
+            }
+        }
+        force
     }
 
     /// A point on the right face at `distance` (m) along it from the keel, world frame.
@@ -300,6 +332,50 @@ mod tests {
         }
         // The face is 0.231 m long: about 23 particles l0 apart.
         assert!((20..=24).contains(&on_right_face), "{on_right_face}");
+    }
+
+    /// Hydrostatic pressure at the particles' centres, `ρ g (h - y_k)`,
+    /// integrates to Archimedes' `ρ g A(h)` within 3 %: normals, face
+    /// lengths, the keel particle and the extrapolation to the face together
+    /// (without the extrapolation the force is about `(1 - δ cos β / d)²` of
+    /// it, 7 % low at 45°). Steeper wedges than 60° are left out: their tip,
+    /// narrower than `l0` over a height of about `(l0/2) / cos β`, holds no
+    /// particle but the keel one, and the force reads 5-10 % low at 80°.
+    #[test]
+    fn hydrostatic_pressure_integrates_to_the_displaced_weight() {
+        let (rho, g) = (1000.0, 9.81);
+        for deg in [10.0f64, 20.0, 30.0, 45.0, 60.0] {
+            let wedge = Wedge {
+                deadrise: deg.to_radians(),
+                breadth: 0.4,
+            };
+            let l0 = 0.01;
+            let body = RigidBody {
+                wedge,
+                motion: BodyMotion::Fixed,
+                shape: wedge.particles(l0, 2),
+                first_particle: 0,
+                keel: DVec2::ZERO,
+                velocity: 0.0,
+                acceleration: 0.0,
+                fluid_force: DVec2::ZERO,
+            };
+            let depth = 0.1_f64.min(0.8 * wedge.height());
+            let pressures: Vec<f64> = body
+                .shape
+                .offsets
+                .iter()
+                .map(|p| (rho * g * (depth - p.y)).max(0.0))
+                .collect();
+            let force = body.pressure_force(&pressures, rho, DVec2::new(0.0, -g));
+            let expected = rho * g * wedge.area_below(depth);
+            assert!(
+                (force.y / expected - 1.0).abs() < 0.03,
+                "{deg}°: F_y {} N/m, rho g A {expected} N/m",
+                force.y
+            );
+            assert!(force.x.abs() < 1e-9 * expected, "{deg}°: F_x {}", force.x);
+        }
     }
 
     #[test]

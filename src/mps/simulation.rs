@@ -818,17 +818,8 @@ impl Simulation {
     /// `y^{n+1} = y^n + Δt (V^n + V^{n+1})/2` (exact for constant force).
     fn move_body(&mut self, dt: f64) {
         let Some(body) = &mut self.body else { return };
-        let p = &self.particles;
-        let wall_gradient = (self.fluid.gravity - DVec2::new(0.0, body.acceleration))
-            * (self.fluid.density * body.shape.surface_depth);
-        let mut force = DVec2::ZERO;
-        for (k, i) in body.particle_range().enumerate() {
-            if p.kind[i] == ParticleKind::BodySurface && p.pressure[i] > 0.0 {
-                let normal = body.shape.normals[k];
-                let face_pressure = p.pressure[i] + wall_gradient.dot(normal);
-                force -= normal * (face_pressure * body.shape.face_lengths[k]);
-            }
-        }
+        let pressures = &self.particles.pressure[body.particle_range()];
+        let force = body.pressure_force(pressures, self.fluid.density, self.fluid.gravity);
         body.fluid_force = force;
         let old_velocity = body.velocity;
         match body.motion {
