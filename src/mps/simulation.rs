@@ -862,18 +862,15 @@ impl Simulation {
             });
     }
 
-    /// Fluid force on the body from its surface particles' pressures, then
-    /// its motion: for free fall `a = F_y/M - g`, `V^{n+1} = V^n + Δt a`,
+    /// Fluid force on the body from its surface particles' pressures, each
+    /// carried out to the face (see [`RigidBody::fluid_force`]; the body's
+    /// acceleration is the last step's), then its motion: for free fall
+    /// `a = F_y/M - g`, `V^{n+1} = V^n + Δt a`,
     /// `y^{n+1} = y^n + Δt (V^n + V^{n+1})/2` (exact for constant force).
     fn move_body(&mut self, dt: f64) {
         let Some(body) = &mut self.body else { return };
-        let p = &self.particles;
-        let mut force = DVec2::ZERO;
-        for (k, i) in body.particle_range().enumerate() {
-            if p.kind[i] == ParticleKind::BodySurface {
-                force -= body.shape.normals[k] * (p.pressure[i] * body.shape.face_lengths[k]);
-            }
-        }
+        let pressures = &self.particles.pressure[body.particle_range()];
+        let force = body.pressure_force(pressures, self.fluid.density, self.fluid.gravity);
         body.fluid_force = force;
         let old_velocity = body.velocity;
         match body.motion {
