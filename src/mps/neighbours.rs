@@ -61,13 +61,19 @@ impl NeighbourList {
 
 /// A uniform grid of square cells of side `cell_size` over a fixed domain;
 /// particles are bucketed by a counting sort, so the result does not depend on
-/// the thread count.
+/// the thread count. Cells are numbered row by row, or column by column
+/// ([`Self::with_column_order`]), so that contiguous ranges of the cell
+/// order are slabs: horizontal ones, or vertical ones, whose cuts are
+/// shorter in a wide scene.
 #[derive(Clone, Debug)]
 pub struct CellGrid {
     domain: Aabb,
     cell_size: f64,
+    /// Cells along x and y.
     columns: usize,
     rows: usize,
+    /// Cells are numbered `cx * rows + cy` (wide domain) instead of `cy * columns + cx`.
+    column_major: bool,
     /// `cell_start[c]..cell_start[c+1]` indexes `sorted` for cell `c`.
     cell_start: Vec<usize>,
     sorted: Vec<u32>,
@@ -86,18 +92,30 @@ impl CellGrid {
             cell_size,
             columns,
             rows,
+            column_major: false,
             cell_start: vec![0; columns * rows + 1],
             sorted: Vec::new(),
             cell_of: Vec::new(),
         }
     }
 
+    /// `(line, position along the line, cells per line, lines)` of the cell holding `p`.
+    /// Numbers cells column by column (vertical slabs) instead of row by row.
+    pub fn with_column_order(mut self, column_major: bool) -> Self {
+        self.column_major = column_major;
+        self
+    }
+
     #[inline]
-    fn cell_coords(&self, p: DVec2) -> (usize, usize) {
+    fn cell_coords(&self, p: DVec2) -> (usize, usize, usize, usize) {
         let rel = (p - self.domain.min) / self.cell_size;
         let cx = (rel.x.max(0.0) as usize).min(self.columns - 1);
         let cy = (rel.y.max(0.0) as usize).min(self.rows - 1);
-        (cx, cy)
+        if self.column_major {
+            (cx, cy, self.rows, self.columns)
+        } else {
+            (cy, cx, self.columns, self.rows)
+        }
     }
 
     /// Buckets the positions into cells. Positions must lie in the domain
@@ -107,8 +125,8 @@ impl CellGrid {
         let mut cell_of = std::mem::take(&mut self.cell_of);
         cell_of.clear();
         cell_of.extend(positions.iter().map(|p| {
-            let (cx, cy) = self.cell_coords(*p);
-            (cy * self.columns + cx) as u32
+            let (line, along, per_line, _) = self.cell_coords(*p);
+            (line * per_line + along) as u32
         }));
         self.cell_of = cell_of;
         self.cell_start.clear();
@@ -128,7 +146,7 @@ impl CellGrid {
         }
     }
 
-    /// Particle indices in cell order (row-major cells, ascending index
+    /// Particle indices in cell order (cells line by line, ascending index
     /// within a cell): a spatially coherent ordering.
     pub fn sorted(&self) -> &[u32] {
         &self.sorted
@@ -146,15 +164,13 @@ impl CellGrid {
     ) {
         let p = positions[i];
         let r2 = radius * radius;
-        let (cx, cy) = self.cell_coords(p);
-        let y0 = cy.saturating_sub(1);
-        let y1 = (cy + 1).min(self.rows - 1);
-        let x0 = cx.saturating_sub(1);
-        let x1 = (cx + 1).min(self.columns - 1);
-        for y in y0..=y1 {
-            let row = y * self.columns;
-            let start = self.cell_start[row + x0];
-            let end = self.cell_start[row + x1 + 1];
+        let (line, along, per_line, lines) = self.cell_coords(p);
+        let a0 = along.saturating_sub(1);
+        let a1 = (along + 1).min(per_line - 1);
+        for l in line.saturating_sub(1)..=(line + 1).min(lines - 1) {
+            let first = l * per_line;
+            let start = self.cell_start[first + a0];
+            let end = self.cell_start[first + a1 + 1];
             for &j in &self.sorted[start..end] {
                 if j as usize != i && (positions[j as usize] - p).length_squared() < r2 {
                     visit(j);

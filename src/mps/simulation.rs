@@ -246,7 +246,15 @@ impl Simulation {
         let pool = builder
             .build()
             .map_err(|e| SimError::ThreadPool(e.to_string()))?;
-        let grid = CellGrid::new(setup.domain, constants.max_radius());
+        // Vertical slabs (shorter cuts between preconditioner blocks) when
+        // the particles spread wider than tall.
+        let (low, high) = setup.particles.position.iter().fold(
+            (DVec2::splat(f64::INFINITY), DVec2::splat(f64::NEG_INFINITY)),
+            |(lo, hi), p| (lo.min(*p), hi.max(*p)),
+        );
+        let extent = high - low;
+        let grid = CellGrid::new(setup.domain, constants.max_radius())
+            .with_column_order(extent.x > extent.y);
         let n = setup.particles.len();
         let mut sim = Self {
             l0,
@@ -689,12 +697,14 @@ impl Simulation {
             .map(|&i| {
                 let i = i as usize;
                 let xi = p.position[i];
+                let r2 = lap.radius * lap.radius;
                 1 + list
                     .of(i)
                     .iter()
                     .filter(|&&j| {
-                        unknown_of[j as usize] != NOT_UNKNOWN
-                            && weight((p.position[j as usize] - xi).length(), lap.radius) > 0.0
+                        let d2 = (p.position[j as usize] - xi).length_squared();
+                        // The same test as `weight(r) > 0` in the fill below.
+                        unknown_of[j as usize] != NOT_UNKNOWN && d2 > 0.0 && d2 < r2
                     })
                     .count()
             })
