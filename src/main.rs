@@ -5,6 +5,7 @@ use std::process::ExitCode;
 
 use clap::Parser;
 use mps_lab::app::headless::{HeadlessError, HeadlessOptions, run_headless};
+use mps_lab::app::window::{WindowOptions, run_window};
 use mps_lab::case::{CaseFile, DEFAULT_CASE, DEFAULT_CASE_NAME};
 
 /// Interactive MPS sandbox for impact hydrodynamics (wedge water entry).
@@ -32,6 +33,21 @@ struct Cli {
     /// No progress bar on stderr.
     #[arg(long)]
     quiet: bool,
+    /// Window: save a PNG screenshot here once simulated time passes `--screenshot-at`.
+    #[arg(long, value_name = "PATH")]
+    screenshot: Option<PathBuf>,
+    /// Window: simulated time of the screenshot, s.
+    #[arg(long, value_name = "SECONDS", default_value_t = 0.2)]
+    screenshot_at: f64,
+    /// Window: quit once the screenshot is saved.
+    #[arg(long)]
+    exit_after_screenshot: bool,
+    /// Window: initial speed factor (simulated s per real s).
+    #[arg(long)]
+    speed: Option<f64>,
+    /// Window: log frames/s, steps/s and the real-time factor to stderr once a second.
+    #[arg(long)]
+    stats: bool,
 }
 
 fn load_case(cli: &Cli) -> Result<(CaseFile, String), String> {
@@ -94,6 +110,18 @@ fn main() -> ExitCode {
             }
         };
     }
-    eprintln!("error: the window is not built yet; use --no-window");
-    ExitCode::from(2)
+    let options = WindowOptions {
+        screenshot: cli.screenshot.clone(),
+        screenshot_at: cli.screenshot_at,
+        exit_after_screenshot: cli.exit_after_screenshot,
+        stats: cli.stats,
+        speed: cli.speed,
+    };
+    match run_window(case, &source, options) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            ExitCode::from(1)
+        }
+    }
 }

@@ -5,6 +5,9 @@
 //! write results. Nothing here computes physics.
 
 pub mod headless;
+pub mod render;
+pub mod ui;
+pub mod window;
 
 use std::time::{Duration, Instant};
 

@@ -1,0 +1,705 @@
+//! The side panel (egui): wedge and drop, run controls, accuracy presets,
+//! solver settings, status, live plots, files and VTK snapshots; and the
+//! colour bar over the scene.
+//!
+//! Thin glue: every change goes to the simulation through [`SimCommand`],
+//! [`SimClock`] or `Simulation::set_live_settings`.
+
+use std::path::{Path, PathBuf};
+
+use bevy::prelude::*;
+use bevy_egui::{EguiContexts, EguiPrimaryContextPass, egui};
+use egui_plot::{Legend, Line, Plot, PlotPoints};
+
+use super::render::{COLOUR_BAR_HEIGHT, ColourField, ColourSettings, SceneView, viridis};
+use super::{DropRequest, SceneRebuilt, SimClock, SimCommand, SimRun, SimStatus};
+use crate::case::{CaseFile, MotionType};
+use crate::run::Run;
+
+/// Most points drawn per plotted line.
+const PLOT_POINTS: usize = 2000;
+
+/// Accuracy-versus-speed presets: a name and the spacing `l0`, m.
+pub const PRESETS: [(&str, f64); 3] = [
+    ("Coarse l0 = 0.02 m (fast)", 0.02),
+    ("Paper l0 = 0.01 m", 0.01),
+    ("Fine l0 = 0.005 m (slow)", 0.005),
+];
+
+/// What the panel edits, between frames.
+#[derive(Resource, Clone, Debug)]
+pub struct PanelState {
+    /// The wedge to drop next.
+    pub drop: DropRequest,
+    /// Courant number (live).
+    pub courant: f64,
+    /// Pressure-solve tolerance (live).
+    pub ppe_tolerance: f64,
+    /// Free-surface threshold β (live).
+    pub surface_threshold: f64,
+    /// Spacing, m (applies on reset).
+    pub l0: f64,
+    /// Number-density radius, in l0 (applies on reset).
+    pub radius_number_density: f64,
+    /// Laplacian radius, in l0 (applies on reset).
+    pub radius_laplacian: f64,
+    /// Write VTK snapshots.
+    pub vtk_enabled: bool,
+    /// VTK interval, s.
+    pub vtk_interval: f64,
+    /// VTK folder.
+    pub vtk_dir: Option<PathBuf>,
+    /// The last file operation's outcome: text, and whether it failed.
+    pub message: Option<(String, bool)>,
+    /// Re-apply the live settings after the next rebuild (reset and drop
+    /// keep them; a loaded case brings its own).
+    keep_live: bool,
+}
+
+impl PanelState {
+    /// The panel's values for a run.
+    pub fn from_run(run: &Run) -> Self {
+        let mut state = Self {
+            drop: DropRequest {
+                deadrise_deg: 45.0,
+                drop_height: 0.05,
+                mass_per_metre: 36.0,
+                breadth: 0.4,
+                motion: MotionType::FreeFall,
+                velocity: 1.0,
+            },
+            courant: 0.0,
+            ppe_tolerance: 0.0,
+            surface_threshold: 0.0,
+            l0: 0.0,
+            radius_number_density: 0.0,
+            radius_laplacian: 0.0,
+            vtk_enabled: false,
+            vtk_interval: 0.01,
+            vtk_dir: None,
+            message: None,
+            keep_live: false,
+        };
+        state.sync(run, true);
+        state
+    }
+
+    /// Takes the case's values (and the simulation's live ones if `live`).
+    fn sync(&mut self, run: &Run, live: bool) {
+        let case = run.case();
+        if let Some(w) = &case.wedge {
+            self.drop = DropRequest {
+                deadrise_deg: w.deadrise_deg,
+                drop_height: w.drop_height,
+                mass_per_metre: w.mass_per_metre.unwrap_or(self.drop.mass_per_metre),
+                breadth: w.breadth,
+                motion: w.motion,
+                velocity: w.velocity.unwrap_or(self.drop.velocity),
+            };
+        }
+        if live {
+            let s = run.sim().settings();
+            self.courant = s.courant;
+            self.ppe_tolerance = s.ppe_tolerance;
+            self.surface_threshold = s.surface_threshold;
+        }
+        self.l0 = case.solver.l0;
+        self.radius_number_density = case.solver.radius_number_density;
+        self.radius_laplacian = case.solver.radius_laplacian;
+    }
+
+    /// The running case with the live settings folded in (what "Save case" writes).
+    fn case_with_live(&self, run: &Run) -> CaseFile {
+        let mut case = run.case().clone();
+        case.solver.courant = self.courant;
+        case.solver.ppe_tolerance = self.ppe_tolerance;
+        case.solver.surface_threshold = self.surface_threshold;
+        case
+    }
+}
+
+/// Panel plugin (needs `MpsPlugin`, `EguiPlugin` and `RenderPlugin`).
+pub struct UiPlugin;
+
+impl Plugin for UiPlugin {
+    fn build(&self, app: &mut App) {
+        app.add_systems(Startup, init_panel)
+            .add_systems(Update, after_rebuild.after(super::SimSet::Commands))
+            .add_systems(EguiPrimaryContextPass, panel_system);
+    }
+}
+
+fn init_panel(mut commands: Commands, run: Res<SimRun>) {
+    commands.insert_resource(PanelState::from_run(&run.0));
+}
+
+fn after_rebuild(
+    mut rebuilt: MessageReader<SceneRebuilt>,
+    mut run: ResMut<SimRun>,
+    state: Option<ResMut<PanelState>>,
+) {
+    let Some(mut state) = state else {
+        return;
+    };
+    if rebuilt.read().count() == 0 {
+        return;
+    }
+    let keep = std::mem::take(&mut state.keep_live);
+    if keep {
+        run.0.sim_mut().set_live_settings(
+            state.courant,
+            state.ppe_tolerance,
+            state.surface_threshold,
+        );
+    }
+    state.sync(&run.0, !keep);
+    if state.vtk_enabled
+        && let Some(dir) = state.vtk_dir.clone()
+        && let Err(e) = run.0.write_vtk_to(&dir, state.vtk_interval)
+    {
+        state.vtk_enabled = false;
+        state.message = Some((format!("VTK snapshots stopped: {e}"), true));
+    }
+}
+
+/// Everything the panel system touches, bundled.
+#[derive(bevy::ecs::system::SystemParam)]
+struct PanelParams<'w> {
+    run: ResMut<'w, SimRun>,
+    clock: ResMut<'w, SimClock>,
+    status: Res<'w, SimStatus>,
+    colours: ResMut<'w, ColourSettings>,
+    view: ResMut<'w, SceneView>,
+    commands: MessageWriter<'w, SimCommand>,
+}
+
+fn panel_system(
+    mut contexts: EguiContexts,
+    mut p: PanelParams,
+    state: Option<ResMut<PanelState>>,
+) -> Result {
+    let Some(mut state) = state else {
+        return Ok(());
+    };
+    let ctx = contexts.ctx_mut()?.clone();
+    let mut root = egui::Ui::new(
+        ctx.clone(),
+        "root".into(),
+        egui::UiBuilder::new()
+            .layer_id(egui::LayerId::background())
+            .max_rect(ctx.viewport_rect()),
+    );
+    let response = egui::Panel::left("controls")
+        .resizable(true)
+        .default_size(360.0)
+        .size_range(260.0..=700.0)
+        .show(&mut root, |ui| {
+            egui::ScrollArea::vertical().show(ui, |ui| {
+                ui.heading("mps-lab");
+                ui.label(format!("Case: {}", p.run.0.source()));
+                ui.separator();
+                wedge_section(ui, &mut p, &mut state);
+                run_section(ui, &mut p, &mut state);
+                solver_section(ui, &mut p, &mut state);
+                view_section(ui, &mut p);
+                status_section(ui, &p, &state);
+                plots_section(ui, &p.run.0);
+                files_section(ui, &mut p, &mut state);
+            });
+        });
+    p.view.panel_width = response.response.rect.width();
+    colour_bar(&ctx, &p.colours, p.view.panel_width);
+    Ok(())
+}
+
+fn wedge_section(ui: &mut egui::Ui, p: &mut PanelParams, state: &mut PanelState) {
+    egui::CollapsingHeader::new("Wedge")
+        .default_open(true)
+        .show(ui, |ui| {
+            let d = &mut state.drop;
+            ui.add(
+                egui::Slider::new(&mut d.deadrise_deg, 5.0..=85.0)
+                    .text("deadrise")
+                    .suffix("°"),
+            );
+            ui.add(
+                egui::Slider::new(&mut d.drop_height, 0.0..=2.0)
+                    .text("drop height")
+                    .suffix(" m"),
+            );
+            ui.add(
+                egui::Slider::new(&mut d.breadth, 0.05..=1.0)
+                    .text("breadth")
+                    .suffix(" m"),
+            );
+            ui.add(
+                egui::Slider::new(&mut d.mass_per_metre, 1.0..=500.0)
+                    .logarithmic(true)
+                    .text("mass per metre")
+                    .suffix(" kg/m"),
+            );
+            ui.horizontal(|ui| {
+                ui.radio_value(&mut d.motion, MotionType::FreeFall, "free fall");
+                ui.radio_value(&mut d.motion, MotionType::ConstantVelocity, "constant v");
+                ui.radio_value(&mut d.motion, MotionType::Fixed, "fixed");
+            });
+            if d.motion == MotionType::ConstantVelocity {
+                ui.add(
+                    egui::Slider::new(&mut d.velocity, 0.0..=10.0)
+                        .text("entry speed")
+                        .suffix(" m/s"),
+                );
+            }
+            if ui
+                .add(egui::Button::new("⬇ Drop").min_size(egui::vec2(120.0, 28.0)))
+                .on_hover_text("Rebuild the scene with this wedge and release it")
+                .clicked()
+            {
+                state.keep_live = true;
+                p.commands.write(SimCommand::Drop(state.drop.clone()));
+            }
+        });
+}
+
+fn run_section(ui: &mut egui::Ui, p: &mut PanelParams, state: &mut PanelState) {
+    egui::CollapsingHeader::new("Run")
+        .default_open(true)
+        .show(ui, |ui| {
+            ui.horizontal(|ui| {
+                let label = if p.clock.paused {
+                    "▶ Play"
+                } else {
+                    "⏸ Pause"
+                };
+                if ui.button(label).clicked() {
+                    p.clock.paused = !p.clock.paused;
+                }
+                if ui
+                    .button("Step")
+                    .on_hover_text("Pause and do one step")
+                    .clicked()
+                {
+                    p.clock.paused = true;
+                    p.clock.step_once = true;
+                }
+                if ui
+                    .button("⟲ Reset")
+                    .on_hover_text("Rebuild the present case")
+                    .clicked()
+                {
+                    state.keep_live = true;
+                    p.commands.write(SimCommand::Reset);
+                }
+            });
+            ui.add(
+                egui::Slider::new(&mut p.clock.speed, 0.01..=4.0)
+                    .logarithmic(true)
+                    .text("speed (sim s / real s)"),
+            );
+            ui.label("Accuracy vs speed (resets; costs not yet measured):");
+            for (name, l0) in PRESETS {
+                let selected = (p.run.0.case().solver.l0 - l0).abs() < 1e-12;
+                if ui.selectable_label(selected, name).clicked() && !selected {
+                    let mut case = state.case_with_live(&p.run.0);
+                    case.solver.l0 = l0;
+                    load_modified(p, state, case);
+                }
+            }
+        });
+}
+
+/// Validates a changed case and sends it; a refusal is shown, the scene stays.
+fn load_modified(p: &mut PanelParams, state: &mut PanelState, case: CaseFile) {
+    let source = p.run.0.source().to_string();
+    match case.validate(&source) {
+        Ok(()) => {
+            state.message = None;
+            p.commands.write(SimCommand::Load {
+                case: Box::new(case),
+                source,
+            });
+        }
+        Err(e) => state.message = Some((e.to_string(), true)),
+    }
+}
+
+fn solver_section(ui: &mut egui::Ui, p: &mut PanelParams, state: &mut PanelState) {
+    egui::CollapsingHeader::new("Solver")
+        .default_open(false)
+        .show(ui, |ui| {
+            let mut changed = false;
+            changed |= ui
+                .add(egui::Slider::new(&mut state.courant, 0.01..=1.0).text("Courant"))
+                .changed();
+            changed |= ui
+                .add(
+                    egui::Slider::new(&mut state.ppe_tolerance, 1e-10..=1e-2)
+                        .logarithmic(true)
+                        .custom_formatter(|v, _| format!("{v:.1e}"))
+                        .text("PPE tolerance"),
+                )
+                .changed();
+            changed |= ui
+                .add(
+                    egui::Slider::new(&mut state.surface_threshold, 0.5..=0.999)
+                        .text("β surface threshold"),
+                )
+                .changed();
+            if changed {
+                p.run.0.sim_mut().set_live_settings(
+                    state.courant,
+                    state.ppe_tolerance,
+                    state.surface_threshold,
+                );
+            }
+            ui.label("Applied at once.");
+            ui.separator();
+            ui.add(
+                egui::Slider::new(&mut state.l0, 0.002..=0.05)
+                    .logarithmic(true)
+                    .text("l0 [m] (applies on reset)"),
+            );
+            ui.add(
+                egui::Slider::new(&mut state.radius_number_density, 1.5..=5.0)
+                    .text("r_e n / l0 (applies on reset)"),
+            );
+            ui.add(
+                egui::Slider::new(&mut state.radius_laplacian, 1.5..=6.0)
+                    .text("r_e lap / l0 (applies on reset)"),
+            );
+            if ui.button("Apply and reset").clicked() {
+                let mut case = state.case_with_live(&p.run.0);
+                case.solver.l0 = state.l0;
+                case.solver.radius_number_density = state.radius_number_density;
+                case.solver.radius_laplacian = state.radius_laplacian;
+                load_modified(p, state, case);
+            }
+        });
+}
+
+fn view_section(ui: &mut egui::Ui, p: &mut PanelParams) {
+    egui::CollapsingHeader::new("View")
+        .default_open(true)
+        .show(ui, |ui| {
+            let c = &mut *p.colours;
+            egui::ComboBox::from_label("colour by")
+                .selected_text(c.field.label())
+                .show_ui(ui, |ui| {
+                    for f in ColourField::ALL {
+                        ui.selectable_value(&mut c.field, f, f.label());
+                    }
+                });
+            if c.field != ColourField::FreeSurface {
+                ui.checkbox(&mut c.auto_range, "automatic range (2–98 % of fluid)");
+                if !c.auto_range {
+                    ui.horizontal(|ui| {
+                        ui.label("min");
+                        ui.add(egui::DragValue::new(&mut c.fixed_min).speed(10.0));
+                        ui.label("max");
+                        ui.add(egui::DragValue::new(&mut c.fixed_max).speed(10.0));
+                        ui.label(c.field.unit());
+                    });
+                    if ui.button("Take shown range").clicked() {
+                        (c.fixed_min, c.fixed_max) = c.shown_range;
+                    }
+                }
+            }
+            ui.horizontal(|ui| {
+                if ui.button("Fit view").clicked() {
+                    p.view.fit_requested = true;
+                }
+                ui.label("wheel: zoom, drag: pan");
+            });
+        });
+}
+
+fn status_section(ui: &mut egui::Ui, p: &PanelParams, state: &PanelState) {
+    ui.separator();
+    let sim = p.run.0.sim();
+    let s = &*p.status;
+    ui.label(format!(
+        "t = {:.4} s   steps {}   particles {}",
+        sim.time(),
+        sim.steps(),
+        sim.particles().len()
+    ));
+    let rtf = format!(
+        "{:.0} steps/s   real-time factor {:.3}",
+        s.steps_per_second, s.real_time_factor
+    );
+    if s.behind && !p.clock.paused {
+        ui.colored_label(
+            egui::Color32::from_rgb(230, 170, 40),
+            format!("{rtf}  (behind real time)"),
+        );
+    } else {
+        ui.label(rtf);
+    }
+    if let Some(last) = &s.last {
+        ui.label(format!(
+            "PPE: {} iterations, residual {:.2e}, Δt = {:.2e} s",
+            last.ppe.iterations, last.ppe.relative_residual, last.dt
+        ));
+    }
+    if p.clock.paused {
+        ui.label("paused");
+    }
+    if s.finished {
+        ui.label("end time reached");
+    }
+    if let Some(e) = &s.error {
+        ui.colored_label(egui::Color32::from_rgb(240, 80, 70), e);
+    }
+    if let Some((m, failed)) = &state.message {
+        let colour = if *failed {
+            egui::Color32::from_rgb(240, 80, 70)
+        } else {
+            egui::Color32::from_rgb(120, 200, 120)
+        };
+        ui.colored_label(colour, m);
+    }
+}
+
+/// Up to [`PLOT_POINTS`] `(t, column)` points of the history.
+fn series(run: &Run, column: usize) -> Vec<[f64; 2]> {
+    let rows = &run.history().rows;
+    let stride = rows.len().div_ceil(PLOT_POINTS).max(1);
+    let last_skipped = !rows.is_empty() && (rows.len() - 1) % stride != 0;
+    rows.iter()
+        .step_by(stride)
+        .chain(rows.last().filter(|_| last_skipped))
+        .filter_map(|r| Some([r[0], *r.get(column)?]))
+        .collect()
+}
+
+fn plots_section(ui: &mut egui::Ui, run: &Run) {
+    egui::CollapsingHeader::new("Plots")
+        .default_open(true)
+        .show(ui, |ui| {
+            let h = run.history();
+            let pressure: Vec<usize> = (1..h.columns.len())
+                .filter(|&c| h.columns[c].starts_with('P') && h.columns[c].ends_with("[Pa]"))
+                .collect();
+            if !pressure.is_empty() {
+                ui.label("Probe pressure [Pa] vs t [s]");
+                Plot::new("pressure")
+                    .height(150.0)
+                    .legend(Legend::default())
+                    .show(ui, |plot| {
+                        for &c in &pressure {
+                            let name = h.columns[c].trim_end_matches("[Pa]").to_string();
+                            plot.line(Line::new(name, PlotPoints::from(series(run, c))));
+                        }
+                    });
+            }
+            for (prefix, title) in [
+                ("wedge_v", "Wedge velocity [m/s] vs t [s]"),
+                ("wedge_fy", "Vertical fluid force [N/m] vs t [s]"),
+            ] {
+                if let Some(c) = h.column(prefix) {
+                    ui.label(title);
+                    Plot::new(prefix).height(110.0).show(ui, |plot| {
+                        plot.line(Line::new(prefix, PlotPoints::from(series(run, c))));
+                    });
+                }
+            }
+        });
+}
+
+fn files_section(ui: &mut egui::Ui, p: &mut PanelParams, state: &mut PanelState) {
+    egui::CollapsingHeader::new("Files")
+        .default_open(true)
+        .show(ui, |ui| {
+            ui.horizontal(|ui| {
+                if ui.button("Export probes…").clicked() {
+                    export_probes(&p.run.0, state);
+                }
+                if ui.button("Open case…").clicked() {
+                    open_case(p, state);
+                }
+                if ui.button("Save case…").clicked() {
+                    save_case(&p.run.0, state);
+                }
+            });
+            ui.separator();
+            let was = state.vtk_enabled;
+            ui.horizontal(|ui| {
+                ui.checkbox(&mut state.vtk_enabled, "VTK snapshots every");
+                ui.add(
+                    egui::DragValue::new(&mut state.vtk_interval)
+                        .range(1e-4..=1.0)
+                        .speed(0.001)
+                        .suffix(" s"),
+                );
+            });
+            ui.horizontal(|ui| {
+                let folder = state
+                    .vtk_dir
+                    .as_deref()
+                    .map_or("no folder".to_string(), |d| d.display().to_string());
+                if ui.button("Folder…").clicked()
+                    && let Some(dir) = rfd::FileDialog::new().pick_folder()
+                {
+                    state.vtk_dir = Some(dir);
+                    if state.vtk_enabled {
+                        start_vtk(&mut p.run.0, state);
+                    }
+                }
+                ui.label(folder);
+            });
+            if state.vtk_enabled && !was {
+                if state.vtk_dir.is_none() {
+                    state.vtk_dir = rfd::FileDialog::new().pick_folder();
+                }
+                start_vtk(&mut p.run.0, state);
+            } else if !state.vtk_enabled && was {
+                p.run.0.stop_vtk();
+            }
+            if let Some(dir) = p.run.0.vtk_dir() {
+                ui.label(format!(
+                    "{} files written to {} (numbered from 0 after each rebuild)",
+                    p.run.0.vtk_files(),
+                    dir.display()
+                ));
+            }
+        });
+}
+
+fn start_vtk(run: &mut Run, state: &mut PanelState) {
+    let Some(dir) = state.vtk_dir.clone() else {
+        state.vtk_enabled = false;
+        state.message = Some(("VTK snapshots need a folder".into(), true));
+        return;
+    };
+    match run.write_vtk_to(&dir, state.vtk_interval) {
+        Ok(()) => state.message = Some((format!("VTK snapshots to {}", dir.display()), false)),
+        Err(e) => {
+            state.vtk_enabled = false;
+            state.message = Some((e.to_string(), true));
+        }
+    }
+}
+
+fn export_probes(run: &Run, state: &mut PanelState) {
+    let Some(path) = rfd::FileDialog::new()
+        .add_filter("CSV", &["csv"])
+        .set_file_name("probes.csv")
+        .save_file()
+    else {
+        return;
+    };
+    state.message = Some(match run.history().export_csv(&path) {
+        Ok(()) => (
+            format!(
+                "{} rows written to {}",
+                run.history().rows.len(),
+                path.display()
+            ),
+            false,
+        ),
+        Err(e) => (e.to_string(), true),
+    });
+}
+
+fn open_case(p: &mut PanelParams, state: &mut PanelState) {
+    let Some(path) = rfd::FileDialog::new()
+        .add_filter("Case (TOML)", &["toml"])
+        .pick_file()
+    else {
+        return;
+    };
+    match CaseFile::load(&path, &[]) {
+        Ok(case) => {
+            state.message = Some((format!("opened {}", path.display()), false));
+            p.commands.write(SimCommand::Load {
+                case: Box::new(case),
+                source: path.display().to_string(),
+            });
+        }
+        // The running scene stays.
+        Err(e) => state.message = Some((e.to_string(), true)),
+    }
+}
+
+/// Writes `text` to `path`, naming the file in the error.
+fn write_text(path: &Path, text: &str) -> Result<(), String> {
+    std::fs::write(path, text).map_err(|e| format!("cannot write {}: {e}", path.display()))
+}
+
+fn save_case(run: &Run, state: &mut PanelState) {
+    let Some(path) = rfd::FileDialog::new()
+        .add_filter("Case (TOML)", &["toml"])
+        .set_file_name(format!("{}.toml", run.case().case.name))
+        .save_file()
+    else {
+        return;
+    };
+    let case = state.case_with_live(run);
+    state.message = Some(match write_text(&path, &case.to_toml()) {
+        Ok(()) => (format!("saved {}", path.display()), false),
+        Err(e) => (e, true),
+    });
+}
+
+/// The colour bar, bottom of the scene area: gradient, range and unit.
+fn colour_bar(ctx: &egui::Context, colours: &ColourSettings, panel_width: f32) {
+    let screen = ctx.content_rect();
+    let width = ((screen.width() - panel_width) * 0.6).clamp(200.0, 600.0);
+    let left = panel_width + 0.5 * (screen.width() - panel_width - width);
+    let top = screen.bottom() - COLOUR_BAR_HEIGHT + 8.0;
+    egui::Area::new("colour_bar".into())
+        .fixed_pos(egui::pos2(left, top))
+        .interactable(false)
+        .show(ctx, |ui| {
+            let field = colours.field;
+            let bar = egui::Rect::from_min_size(ui.cursor().min, egui::vec2(width, 18.0));
+            let painter = ui.painter();
+            let segments = 64;
+            for k in 0..segments {
+                let t0 = k as f32 / segments as f32;
+                let t = if field == ColourField::FreeSurface {
+                    if t0 < 0.5 { 0.25 } else { 1.0 }
+                } else {
+                    (k as f64 + 0.5) / segments as f64
+                };
+                let [r, g, b] = viridis(t).map(|c| (c * 255.0).round() as u8);
+                let rect = egui::Rect::from_min_max(
+                    egui::pos2(bar.left() + t0 * width, bar.top()),
+                    egui::pos2(
+                        bar.left() + (k + 1) as f32 / segments as f32 * width + 0.5,
+                        bar.bottom(),
+                    ),
+                );
+                painter.rect_filled(rect, 0.0, egui::Color32::from_rgb(r, g, b));
+            }
+            ui.allocate_rect(bar, egui::Sense::hover());
+            let text = egui::Color32::from_gray(230);
+            ui.horizontal(|ui| {
+                ui.set_width(width);
+                if field == ColourField::FreeSurface {
+                    ui.colored_label(text, "interior");
+                    ui.with_layout(egui::Layout::right_to_left(egui::Align::Center), |ui| {
+                        ui.colored_label(text, "free surface");
+                    });
+                } else {
+                    let (lo, hi) = colours.shown_range;
+                    let unit = field.unit();
+                    ui.colored_label(text, format!("{} {unit}", number(lo)));
+                    ui.with_layout(egui::Layout::right_to_left(egui::Align::Center), |ui| {
+                        ui.colored_label(text, format!("{} {unit}", number(hi)));
+                        ui.centered_and_justified(|ui| {
+                            ui.colored_label(text, field.label());
+                        });
+                    });
+                }
+            });
+        });
+}
+
+fn number(v: f64) -> String {
+    if v != 0.0 && (v.abs() >= 1e5 || v.abs() < 1e-2) {
+        format!("{v:.2e}")
+    } else {
+        format!("{v:.2}")
+    }
+}
