@@ -521,8 +521,8 @@ mod tests {
         let mut v: Vec<f64> = (0..1000).map(|i| i as f64).collect();
         v.push(1e9);
         let (lo, hi) = robust_range(&mut v);
-        assert!(lo >= 19.0 && lo <= 21.0, "{lo}");
-        assert!(hi >= 979.0 && hi <= 981.0, "{hi}");
+        assert!((19.0..=21.0).contains(&lo), "{lo}");
+        assert!((979.0..=981.0).contains(&hi), "{hi}");
         assert_eq!(robust_range(&mut []), (0.0, 1.0));
         let (lo, hi) = robust_range(&mut [3.0, 3.0]);
         assert!(hi > lo);

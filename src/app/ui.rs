@@ -464,7 +464,7 @@ fn status_section(ui: &mut egui::Ui, p: &PanelParams, state: &PanelState) {
 fn series(run: &Run, column: usize) -> Vec<[f64; 2]> {
     let rows = &run.history().rows;
     let stride = rows.len().div_ceil(PLOT_POINTS).max(1);
-    let last_skipped = !rows.is_empty() && (rows.len() - 1) % stride != 0;
+    let last_skipped = !rows.is_empty() && !(rows.len() - 1).is_multiple_of(stride);
     rows.iter()
         .step_by(stride)
         .chain(rows.last().filter(|_| last_skipped))

@@ -42,6 +42,8 @@ struct ScreenshotPlan {
     exit: bool,
     requested: bool,
     saved: bool,
+    /// The simulation had failed when the screenshot was taken.
+    failed: bool,
 }
 
 /// Frame counter for `--stats`.
@@ -80,6 +82,7 @@ pub fn run_window(case: CaseFile, source: &str, options: WindowOptions) -> anyho
             exit: options.exit_after_screenshot,
             requested: false,
             saved: false,
+            failed: false,
         })
         .add_systems(Update, screenshot_when_due);
     }
@@ -110,7 +113,12 @@ fn screenshot_when_due(
     };
     if plan.saved {
         if plan.exit {
-            exit.write(AppExit::Success);
+            // A failed simulation fails the screenshot run (CI sees it).
+            exit.write(if plan.failed {
+                AppExit::error()
+            } else {
+                AppExit::Success
+            });
         }
         return;
     }
@@ -124,6 +132,7 @@ fn screenshot_when_due(
         return;
     }
     plan.requested = true;
+    plan.failed = status.failed;
     if status.failed {
         warn!(
             "simulation failed before the screenshot time: {:?}",

@@ -1,0 +1,135 @@
+//! The sandbox's commands without a window: the simulation plugin under
+//! `MinimalPlugins`, a coarse 45° drop, then the panel's "Drop" with another
+//! wedge, and a refused out-of-range drop that leaves the scene alone.
+
+use std::time::Duration;
+
+use bevy::prelude::*;
+use mps_lab::app::{
+    DropRequest, MpsPlugin, Pacing, SceneRebuilt, SimClock, SimCommand, SimRun, SimStatus,
+};
+use mps_lab::case::{CaseFile, DEFAULT_CASE, DEFAULT_CASE_NAME, MotionType};
+use mps_lab::mps::ParticleKind;
+use mps_lab::run::Run;
+
+/// Rebuilds seen so far.
+#[derive(Resource, Default)]
+struct Rebuilds(usize);
+
+fn count_rebuilds(mut messages: MessageReader<SceneRebuilt>, mut rebuilds: ResMut<Rebuilds>) {
+    rebuilds.0 += messages.read().count();
+}
+
+fn coarse_app() -> App {
+    let case = CaseFile::parse(DEFAULT_CASE, DEFAULT_CASE_NAME, &["solver.l0=0.02".into()])
+        .expect("the default case with l0 = 0.02 m is valid");
+    let run = Run::new(case, DEFAULT_CASE_NAME).expect("the coarse scene builds");
+    let mut app = App::new();
+    app.add_plugins(MinimalPlugins)
+        .insert_resource(SimRun(run))
+        .add_plugins(MpsPlugin {
+            pacing: Pacing::Unpaced,
+        })
+        .init_resource::<Rebuilds>()
+        .add_systems(Update, count_rebuilds.after(mps_lab::app::SimSet::Commands));
+    app.finish();
+    app.cleanup();
+    app
+}
+
+fn drop_request(deadrise_deg: f64, drop_height: f64) -> DropRequest {
+    DropRequest {
+        deadrise_deg,
+        drop_height,
+        mass_per_metre: 36.0,
+        breadth: 0.4,
+        motion: MotionType::FreeFall,
+        velocity: 1.0,
+    }
+}
+
+fn body_particles(run: &Run) -> usize {
+    let p = run.sim().particles();
+    p.count(ParticleKind::BodySurface) + p.count(ParticleKind::BodyInterior)
+}
+
+#[test]
+fn drop_rebuilds_the_scene_and_a_bad_drop_is_refused() {
+    let mut app = coarse_app();
+    for _ in 0..3 {
+        app.update();
+    }
+    let (steps_before, count_before, body_before) = {
+        let run = &app.world().resource::<SimRun>().0;
+        (
+            run.sim().steps(),
+            run.sim().particles().len(),
+            body_particles(run),
+        )
+    };
+    assert!(steps_before > 0, "the simulation steps");
+
+    // No stepping from here on, so the rebuilt scene is seen as built.
+    app.world_mut().resource_mut::<SimClock>().frame_budget = Duration::ZERO;
+    app.world_mut()
+        .write_message(SimCommand::Drop(drop_request(30.0, 0.1)));
+    app.update();
+
+    assert_eq!(app.world().resource::<Rebuilds>().0, 1, "one rebuild");
+    let run = &app.world().resource::<SimRun>().0;
+    let wedge = run.case().wedge.as_ref().expect("the case has a wedge");
+    assert_eq!(wedge.deadrise_deg, 30.0);
+    assert_eq!(wedge.drop_height, 0.1);
+    let body = run.sim().body().expect("the scene has a wedge");
+    assert!((body.wedge.deadrise - 30f64.to_radians()).abs() < 1e-12);
+    assert!(
+        (body.keel.y - (run.water_level() + 0.1)).abs() < 1e-9,
+        "keel at {} m, water at {} m",
+        body.keel.y,
+        run.water_level()
+    );
+    assert_eq!(run.sim().steps(), 0, "a fresh scene");
+    assert_eq!(body_particles(run), body.shape.offsets.len());
+    assert!(
+        body_particles(run) < body_before,
+        "a flatter wedge of the same breadth has fewer particles"
+    );
+    assert_ne!(run.sim().particles().len(), count_before);
+    let count_30 = run.sim().particles().len();
+
+    // 95° is outside 5..85: refused, named, and the 30° scene stays.
+    app.world_mut()
+        .write_message(SimCommand::Drop(drop_request(95.0, 0.1)));
+    app.update();
+    assert_eq!(app.world().resource::<Rebuilds>().0, 1, "no second rebuild");
+    let error = app
+        .world()
+        .resource::<SimStatus>()
+        .error
+        .clone()
+        .expect("the refusal is reported");
+    assert!(error.contains("wedge.deadrise_deg"), "{error}");
+    let run = &app.world().resource::<SimRun>().0;
+    assert_eq!(
+        run.case().wedge.as_ref().map(|w| w.deadrise_deg),
+        Some(30.0)
+    );
+    assert_eq!(run.sim().particles().len(), count_30);
+}
+
+#[test]
+fn load_replaces_the_case() {
+    let mut app = coarse_app();
+    app.update();
+    let mut case = app.world().resource::<SimRun>().0.case().clone();
+    case.solver.l0 = 0.025;
+    app.world_mut().write_message(SimCommand::Load {
+        case: Box::new(case),
+        source: "modified".into(),
+    });
+    app.update();
+    let run = &app.world().resource::<SimRun>().0;
+    assert_eq!(run.case().solver.l0, 0.025);
+    assert_eq!(run.source(), "modified");
+    assert_eq!(app.world().resource::<Rebuilds>().0, 1);
+}
