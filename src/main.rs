@@ -45,6 +45,9 @@ struct Cli {
     /// Window: initial speed factor (simulated s per real s).
     #[arg(long)]
     speed: Option<f64>,
+    /// Window: start paused.
+    #[arg(long)]
+    paused: bool,
     /// Window: log frames/s, steps/s and the real-time factor to stderr once a second.
     #[arg(long)]
     stats: bool,
@@ -116,6 +119,7 @@ fn main() -> ExitCode {
         exit_after_screenshot: cli.exit_after_screenshot,
         stats: cli.stats,
         speed: cli.speed,
+        paused: cli.paused,
     };
     match run_window(case, &source, options) {
         Ok(()) => ExitCode::SUCCESS,

@@ -154,7 +154,30 @@ impl Plugin for RenderPlugin {
                 (request_fit, fit_view, pan_zoom, update_particle_mesh)
                     .chain()
                     .after(super::SimSet::Step),
-            );
+            )
+            .add_systems(Update, choose_msaa);
+    }
+}
+
+/// Multisampling on a GPU; off on a software renderer (Mesa's lavapipe
+/// under Xvfb), where 4× MSAA costs about half the frame rate.
+fn choose_msaa(
+    mut commands: Commands,
+    adapter: Option<Res<bevy::render::renderer::RenderAdapterInfo>>,
+    camera: Single<Entity, With<SceneCamera>>,
+    mut done: Local<bool>,
+) {
+    let Some(adapter) = adapter else {
+        return;
+    };
+    if *done {
+        return;
+    }
+    *done = true;
+    // wgpu's `DeviceType::Cpu`; the type itself is not re-exported by Bevy.
+    if format!("{:?}", adapter.device_type) == "Cpu" {
+        info!("software renderer ({}): MSAA off", adapter.name);
+        commands.entity(*camera).insert(Msaa::Off);
     }
 }
 
@@ -424,7 +447,8 @@ fn update_particle_mesh(
     settings.shown_range = range;
     let span = range.1 - range.0;
 
-    let radius = 0.55 * sim.l0() as f32;
+    // Circumradius 0.6 l0: neighbours on the lattice overlap a little, no gaps.
+    let radius = 0.6 * sim.l0() as f32;
     let outline: Vec<Vec2> = sim
         .body()
         .map(|b| {

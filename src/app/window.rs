@@ -32,6 +32,8 @@ pub struct WindowOptions {
     pub stats: bool,
     /// Initial speed factor (simulated s per real s); `None`: 1.
     pub speed: Option<f64>,
+    /// Start paused.
+    pub paused: bool,
 }
 
 /// Screenshot plan and progress.
@@ -71,10 +73,11 @@ pub fn run_window(case: CaseFile, source: &str, options: WindowOptions) -> anyho
         pacing: Pacing::RealTime,
     })
     .add_plugins((RenderPlugin, UiPlugin));
-    if let Some(speed) = options.speed {
-        let clock = SimClock { speed, ..default() };
-        app.insert_resource(clock);
-    }
+    app.insert_resource(SimClock {
+        speed: options.speed.unwrap_or(1.0),
+        paused: options.paused,
+        ..default()
+    });
     if let Some(path) = options.screenshot.clone() {
         app.insert_resource(ScreenshotPlan {
             path,
