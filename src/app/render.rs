@@ -7,7 +7,7 @@
 
 use bevy::asset::RenderAssetUsages;
 use bevy::camera::visibility::NoFrustumCulling;
-use bevy::input::mouse::AccumulatedMouseScroll;
+use bevy::input::mouse::{AccumulatedMouseScroll, MouseScrollUnit};
 use bevy::mesh::{Indices, PrimitiveTopology};
 use bevy::prelude::*;
 use bevy::window::{PrimaryWindow, WindowResized};
@@ -374,7 +374,12 @@ fn pan_zoom(
         && !view.pointer_over_ui
         && let Some(c) = cursor
     {
-        let factor = (1.0 - 0.1 * scroll.delta.y.clamp(-5.0, 5.0)).clamp(0.5, 2.0);
+        // About 10 % per wheel notch; touchpads report pixels.
+        let notches = match scroll.unit {
+            MouseScrollUnit::Line => scroll.delta.y,
+            MouseScrollUnit::Pixel => scroll.delta.y / 50.0,
+        };
+        let factor = 0.9f32.powf(notches.clamp(-10.0, 10.0));
         let half = Vec2::new(window.width(), window.height()) * 0.5;
         let offset = Vec2::new(c.x - half.x, half.y - c.y);
         let world = transform.translation.truncate() + offset * ortho.scale;

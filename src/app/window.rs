@@ -162,6 +162,8 @@ fn log_stats(
     run: Res<SimRun>,
     status: Res<SimStatus>,
     view: Res<SceneView>,
+    meshes: Query<&Mesh2d>,
+    mesh_assets: Res<Assets<Mesh>>,
 ) {
     log.frames += 1;
     let elapsed = log.since.elapsed().as_secs_f64();
@@ -169,14 +171,23 @@ fn log_stats(
         return;
     }
     let sim = run.0.sim();
+    // Every 2D mesh entity is one draw call in the 2D pass (egui aside).
+    let mesh_entities = meshes.iter().count();
+    let vertices: usize = meshes
+        .iter()
+        .filter_map(|m| mesh_assets.get(&m.0))
+        .map(|m| m.count_vertices())
+        .sum();
     eprintln!(
-        "stats: fps {:.1}  steps/s {:.1}  real-time factor {:.3}{}  t = {:.4} s  particles {} (1 mesh)",
+        "stats: fps {:.1}  steps/s {:.1}  real-time factor {:.3}{}  t = {:.4} s  particles {} in {} mesh entity(ies), {} vertices",
         log.frames as f64 / elapsed,
         status.steps_per_second,
         status.real_time_factor,
         if status.behind { " (behind)" } else { "" },
         sim.time(),
         view.drawn_particles,
+        mesh_entities,
+        vertices,
     );
     log.since = Instant::now();
     log.frames = 0;
