@@ -133,3 +133,19 @@ fn load_replaces_the_case() {
     assert_eq!(run.source(), "modified");
     assert_eq!(app.world().resource::<Rebuilds>().0, 1);
 }
+
+/// "Save case…" writes `to_toml()`; "Open case…" must read it back unchanged.
+#[test]
+fn saved_case_opens_again() {
+    let case = CaseFile::parse(
+        DEFAULT_CASE,
+        DEFAULT_CASE_NAME,
+        &["solver.courant=0.15".into()],
+    )
+    .expect("valid");
+    let dir = tempfile::tempdir().expect("a temporary folder");
+    let path = dir.path().join("saved.toml");
+    std::fs::write(&path, case.to_toml()).expect("writable");
+    let back = CaseFile::load(&path, &[]).expect("the saved case loads");
+    assert_eq!(back, case);
+}

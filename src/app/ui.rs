@@ -538,7 +538,7 @@ fn files_section(ui: &mut egui::Ui, p: &mut PanelParams, state: &mut PanelState)
                     .as_deref()
                     .map_or("no folder".to_string(), |d| d.display().to_string());
                 if ui.button("Folder…").clicked()
-                    && let Some(dir) = rfd::FileDialog::new().pick_folder()
+                    && let Some(dir) = dialog(state, || rfd::FileDialog::new().pick_folder())
                 {
                     state.vtk_dir = Some(dir);
                     if state.vtk_enabled {
@@ -549,7 +549,7 @@ fn files_section(ui: &mut egui::Ui, p: &mut PanelParams, state: &mut PanelState)
             });
             if state.vtk_enabled && !was {
                 if state.vtk_dir.is_none() {
-                    state.vtk_dir = rfd::FileDialog::new().pick_folder();
+                    state.vtk_dir = dialog(state, || rfd::FileDialog::new().pick_folder());
                 }
                 start_vtk(&mut p.run.0, state);
             } else if !state.vtk_enabled && was {
@@ -563,6 +563,22 @@ fn files_section(ui: &mut egui::Ui, p: &mut PanelParams, state: &mut PanelState)
                 ));
             }
         });
+}
+
+/// Runs a blocking file dialog. `None` back at once most likely means no
+/// dialog could be shown (no desktop portal, no zenity): say so.
+fn dialog<T>(state: &mut PanelState, show: impl FnOnce() -> Option<T>) -> Option<T> {
+    let started = std::time::Instant::now();
+    let chosen = show();
+    if chosen.is_none() && started.elapsed() < std::time::Duration::from_millis(300) {
+        state.message = Some((
+            "No file dialog could be opened: install xdg-desktop-portal (with a \
+             backend) or zenity."
+                .into(),
+            true,
+        ));
+    }
+    chosen
 }
 
 fn start_vtk(run: &mut Run, state: &mut PanelState) {
@@ -581,11 +597,12 @@ fn start_vtk(run: &mut Run, state: &mut PanelState) {
 }
 
 fn export_probes(run: &Run, state: &mut PanelState) {
-    let Some(path) = rfd::FileDialog::new()
-        .add_filter("CSV", &["csv"])
-        .set_file_name("probes.csv")
-        .save_file()
-    else {
+    let Some(path) = dialog(state, || {
+        rfd::FileDialog::new()
+            .add_filter("CSV", &["csv"])
+            .set_file_name("probes.csv")
+            .save_file()
+    }) else {
         return;
     };
     state.message = Some(match run.history().export_csv(&path) {
@@ -602,10 +619,11 @@ fn export_probes(run: &Run, state: &mut PanelState) {
 }
 
 fn open_case(p: &mut PanelParams, state: &mut PanelState) {
-    let Some(path) = rfd::FileDialog::new()
-        .add_filter("Case (TOML)", &["toml"])
-        .pick_file()
-    else {
+    let Some(path) = dialog(state, || {
+        rfd::FileDialog::new()
+            .add_filter("Case (TOML)", &["toml"])
+            .pick_file()
+    }) else {
         return;
     };
     match CaseFile::load(&path, &[]) {
@@ -627,11 +645,13 @@ fn write_text(path: &Path, text: &str) -> Result<(), String> {
 }
 
 fn save_case(run: &Run, state: &mut PanelState) {
-    let Some(path) = rfd::FileDialog::new()
-        .add_filter("Case (TOML)", &["toml"])
-        .set_file_name(format!("{}.toml", run.case().case.name))
-        .save_file()
-    else {
+    let name = format!("{}.toml", run.case().case.name);
+    let Some(path) = dialog(state, || {
+        rfd::FileDialog::new()
+            .add_filter("Case (TOML)", &["toml"])
+            .set_file_name(name)
+            .save_file()
+    }) else {
         return;
     };
     let case = state.case_with_live(run);
