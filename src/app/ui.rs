@@ -8,6 +8,7 @@
 use std::path::{Path, PathBuf};
 
 use bevy::prelude::*;
+use bevy_egui::input::EguiWantsInput;
 use bevy_egui::{EguiContexts, EguiPrimaryContextPass, egui};
 use egui_plot::{Legend, Line, Plot, PlotPoints};
 
@@ -125,7 +126,26 @@ impl Plugin for UiPlugin {
     fn build(&self, app: &mut App) {
         app.add_systems(Startup, init_panel)
             .add_systems(Update, after_rebuild.after(super::SimSet::Commands))
+            .add_systems(Update, keyboard_shortcuts)
             .add_systems(EguiPrimaryContextPass, panel_system);
+    }
+}
+
+/// Space: play/pause; F: fit the view (unless egui has the keyboard).
+fn keyboard_shortcuts(
+    keys: Res<ButtonInput<KeyCode>>,
+    egui_input: Res<EguiWantsInput>,
+    mut clock: ResMut<SimClock>,
+    mut view: ResMut<SceneView>,
+) {
+    if egui_input.wants_keyboard_input() {
+        return;
+    }
+    if keys.just_pressed(KeyCode::Space) {
+        clock.paused = !clock.paused;
+    }
+    if keys.just_pressed(KeyCode::KeyF) {
+        view.fit_requested = true;
     }
 }
 
@@ -404,12 +424,10 @@ fn view_section(ui: &mut egui::Ui, p: &mut PanelParams) {
                     }
                 }
             }
-            ui.horizontal(|ui| {
-                if ui.button("Fit view").clicked() {
-                    p.view.fit_requested = true;
-                }
-                ui.label("wheel: zoom, drag: pan");
-            });
+            if ui.button("Fit view").clicked() {
+                p.view.fit_requested = true;
+            }
+            ui.label("Scene: wheel zooms, drag pans; keys: F fits, Space plays/pauses.");
         });
 }
 
@@ -523,15 +541,21 @@ fn files_section(ui: &mut egui::Ui, p: &mut PanelParams, state: &mut PanelState)
             });
             ui.separator();
             let was = state.vtk_enabled;
-            ui.horizontal(|ui| {
-                ui.checkbox(&mut state.vtk_enabled, "VTK snapshots every");
-                ui.add(
-                    egui::DragValue::new(&mut state.vtk_interval)
-                        .range(1e-4..=1.0)
-                        .speed(0.001)
-                        .suffix(" s"),
-                );
-            });
+            let interval_set = ui
+                .horizontal(|ui| {
+                    ui.checkbox(&mut state.vtk_enabled, "VTK snapshots every");
+                    let r = ui.add(
+                        egui::DragValue::new(&mut state.vtk_interval)
+                            .range(1e-4..=1.0)
+                            .speed(0.001)
+                            .suffix(" s"),
+                    );
+                    r.drag_stopped() || r.lost_focus()
+                })
+                .inner;
+            if interval_set && was && state.vtk_enabled {
+                start_vtk(&mut p.run.0, state);
+            }
             ui.horizontal(|ui| {
                 let folder = state
                     .vtk_dir
