@@ -316,14 +316,31 @@ fn run_section(ui: &mut egui::Ui, p: &mut PanelParams, state: &mut PanelState) {
                     .logarithmic(true)
                     .text("speed (sim s / real s)"),
             );
-            ui.label("Accuracy vs speed (resets; costs not yet measured):");
-            for (name, l0) in PRESETS {
-                let selected = (p.run.0.case().solver.l0 - l0).abs() < 1e-12;
-                if ui.selectable_label(selected, name).clicked() && !selected {
-                    let mut case = state.case_with_live(&p.run.0);
-                    case.solver.l0 = l0;
-                    load_modified(p, state, case);
-                }
+            let l0_now = p.run.0.case().solver.l0;
+            let current = PRESETS
+                .iter()
+                .find(|(_, l0)| (l0_now - l0).abs() < 1e-12)
+                .map_or_else(|| format!("custom l0 = {l0_now} m"), |(n, _)| n.to_string());
+            let mut chosen = None;
+            ui.horizontal(|ui| {
+                ui.label("accuracy");
+                egui::ComboBox::from_id_salt("preset")
+                    .selected_text(current)
+                    .show_ui(ui, |ui| {
+                        for (name, l0) in PRESETS {
+                            let selected = (l0_now - l0).abs() < 1e-12;
+                            if ui.selectable_label(selected, name).clicked() && !selected {
+                                chosen = Some(l0);
+                            }
+                        }
+                    })
+                    .response
+                    .on_hover_text("Changes solver.l0 and resets. Costs: not yet measured.");
+            });
+            if let Some(l0) = chosen {
+                let mut case = state.case_with_live(&p.run.0);
+                case.solver.l0 = l0;
+                load_modified(p, state, case);
             }
         });
 }
@@ -424,10 +441,12 @@ fn view_section(ui: &mut egui::Ui, p: &mut PanelParams) {
                     }
                 }
             }
-            if ui.button("Fit view").clicked() {
-                p.view.fit_requested = true;
-            }
-            ui.label("Scene: wheel zooms, drag pans; keys: F fits, Space plays/pauses.");
+            ui.horizontal(|ui| {
+                if ui.button("Fit view").clicked() {
+                    p.view.fit_requested = true;
+                }
+                ui.label("F fit · Space play · wheel zoom · drag pan");
+            });
         });
 }
 
@@ -501,7 +520,7 @@ fn plots_section(ui: &mut egui::Ui, run: &Run) {
             if !pressure.is_empty() {
                 ui.label("Probe pressure [Pa] vs t [s]");
                 Plot::new("pressure")
-                    .height(150.0)
+                    .height(125.0)
                     .legend(Legend::default())
                     .show(ui, |plot| {
                         for &c in &pressure {
@@ -510,17 +529,20 @@ fn plots_section(ui: &mut egui::Ui, run: &Run) {
                         }
                     });
             }
-            for (prefix, title) in [
-                ("wedge_v", "Wedge velocity [m/s] vs t [s]"),
-                ("wedge_fy", "Vertical fluid force [N/m] vs t [s]"),
-            ] {
-                if let Some(c) = h.column(prefix) {
-                    ui.label(title);
-                    Plot::new(prefix).height(110.0).show(ui, |plot| {
-                        plot.line(Line::new(prefix, PlotPoints::from(series(run, c))));
-                    });
+            // Velocity and force side by side, to keep the panel short.
+            ui.columns(2, |cols| {
+                for (ui, (prefix, title)) in cols.iter_mut().zip([
+                    ("wedge_v", "Wedge v [m/s]"),
+                    ("wedge_fy", "Fluid force Fy [N/m]"),
+                ]) {
+                    if let Some(c) = h.column(prefix) {
+                        ui.label(title);
+                        Plot::new(prefix).height(100.0).show(ui, |plot| {
+                            plot.line(Line::new(prefix, PlotPoints::from(series(run, c))));
+                        });
+                    }
                 }
-            }
+            });
         });
 }
 
