@@ -162,6 +162,9 @@ fn after_rebuild(
         return;
     };
     if rebuilt.read().count() == 0 {
+        // The panel's command (sent after last frame's Update) was read in
+        // this Update and refused: a later rebuild must not inherit the flag.
+        state.keep_live = false;
         return;
     }
     let keep = std::mem::take(&mut state.keep_live);
