@@ -424,14 +424,25 @@ fn push_segment(
     colours.extend(std::iter::repeat_n(colour, 4));
 }
 
-fn update_particle_mesh(
-    run: Res<SimRun>,
-    mut settings: ResMut<ColourSettings>,
-    mut view: ResMut<SceneView>,
-    mut particle_mesh: ResMut<ParticleMesh>,
-    mut meshes: ResMut<Assets<Mesh>>,
-) {
-    let sim = run.0.sim();
+/// The particle mesh's contents for one frame.
+#[derive(Clone, Debug, Default)]
+pub struct ParticleVertices {
+    /// Vertex positions, m (z orders body over fluid).
+    pub positions: Vec<[f32; 3]>,
+    /// Linear RGBA vertex colours.
+    pub colours: Vec<[f32; 4]>,
+    /// Triangle indices.
+    pub indices: Vec<u32>,
+    /// The colour range used (field units).
+    pub range: (f64, f64),
+    /// Particles drawn.
+    pub particles: usize,
+    /// Outline segments drawn.
+    pub outline_segments: usize,
+}
+
+/// Builds every particle's hexagon (and the wedge outline) for `settings`.
+pub fn particle_vertices(sim: &Simulation, settings: &ColourSettings) -> ParticleVertices {
     let p = sim.particles();
     let n = p.len();
     let field = settings.field;
@@ -449,7 +460,6 @@ fn update_particle_mesh(
     } else {
         (settings.fixed_min, settings.fixed_min + 1.0)
     };
-    settings.shown_range = range;
     let span = range.1 - range.0;
 
     // Circumradius 0.6 l0: neighbours on the lattice overlap a little, no gaps.
@@ -505,31 +515,55 @@ fn update_particle_mesh(
             line_colour,
         );
     }
-    view.drawn_particles = n;
+    ParticleVertices {
+        positions,
+        colours,
+        indices: triangle_indices(n, outline.len()),
+        range,
+        particles: n,
+        outline_segments: outline.len(),
+    }
+}
 
-    let needs_indices =
-        particle_mesh.indexed_particles != n || particle_mesh.indexed_outline != outline.len();
+/// Indices of `particles` hexagons followed by `segments` outline quads.
+fn triangle_indices(particles: usize, segments: usize) -> Vec<u32> {
+    let mut indices = Vec::with_capacity(particles * 18 + segments * 6);
+    for i in 0..particles as u32 {
+        let c = i * HEX_VERTICES as u32;
+        for k in 0..6u32 {
+            indices.extend([c, c + 1 + k, c + 1 + (k + 1) % 6]);
+        }
+    }
+    let base = (particles * HEX_VERTICES) as u32;
+    for s in 0..segments as u32 {
+        let v = base + 4 * s;
+        indices.extend([v, v + 1, v + 2, v, v + 2, v + 3]);
+    }
+    indices
+}
+
+fn update_particle_mesh(
+    run: Res<SimRun>,
+    mut settings: ResMut<ColourSettings>,
+    mut view: ResMut<SceneView>,
+    mut particle_mesh: ResMut<ParticleMesh>,
+    mut meshes: ResMut<Assets<Mesh>>,
+) {
+    let v = particle_vertices(run.0.sim(), &settings);
+    settings.shown_range = v.range;
+    view.drawn_particles = v.particles;
+    let needs_indices = particle_mesh.indexed_particles != v.particles
+        || particle_mesh.indexed_outline != v.outline_segments;
     let Some(mut mesh) = meshes.get_mut(&particle_mesh.handle) else {
         return;
     };
-    mesh.insert_attribute(Mesh::ATTRIBUTE_POSITION, positions);
-    mesh.insert_attribute(Mesh::ATTRIBUTE_COLOR, colours);
+    mesh.insert_attribute(Mesh::ATTRIBUTE_POSITION, v.positions);
+    mesh.insert_attribute(Mesh::ATTRIBUTE_COLOR, v.colours);
+    // Indices only change with the particle count (a rebuild).
     if needs_indices {
-        let mut indices = Vec::with_capacity(n * 18 + outline.len() * 6);
-        for i in 0..n as u32 {
-            let c = i * HEX_VERTICES as u32;
-            for k in 0..6u32 {
-                indices.extend([c, c + 1 + k, c + 1 + (k + 1) % 6]);
-            }
-        }
-        let base = (n * HEX_VERTICES) as u32;
-        for s in 0..outline.len() as u32 {
-            let v = base + 4 * s;
-            indices.extend([v, v + 1, v + 2, v, v + 2, v + 3]);
-        }
-        mesh.insert_indices(Indices::U32(indices));
-        particle_mesh.indexed_particles = n;
-        particle_mesh.indexed_outline = outline.len();
+        mesh.insert_indices(Indices::U32(v.indices));
+        particle_mesh.indexed_particles = v.particles;
+        particle_mesh.indexed_outline = v.outline_segments;
     }
 }
 
@@ -543,6 +577,40 @@ mod tests {
         assert_eq!(viridis(1.0), viridis(7.0));
         assert!(viridis(1.0)[0] > 0.9 && viridis(0.0)[2] > 0.3);
         assert_eq!(viridis(f64::NAN), viridis(0.0));
+    }
+
+    #[test]
+    fn one_mesh_holds_every_particle_and_the_outline() {
+        let case = crate::case::CaseFile::parse(
+            crate::case::DEFAULT_CASE,
+            "default",
+            &["solver.l0=0.02".into()],
+        )
+        .expect("valid");
+        let run = crate::run::Run::new(case, "default").expect("builds");
+        let sim = run.sim();
+        let n = sim.particles().len();
+        let v = particle_vertices(sim, &ColourSettings::default());
+        assert_eq!(v.particles, n);
+        assert_eq!(v.outline_segments, 3);
+        assert_eq!(v.positions.len(), n * HEX_VERTICES + 3 * 4);
+        assert_eq!(v.colours.len(), v.positions.len());
+        assert_eq!(v.indices.len(), n * 18 + 3 * 6);
+        assert!(v.indices.iter().all(|&i| (i as usize) < v.positions.len()));
+        // Walls are grey (equal channels), the wedge is orange (red > blue).
+        let p = sim.particles();
+        let first = |kind| p.kind.iter().position(|k| *k == kind).expect("present");
+        let wall = v.colours[first(ParticleKind::Wall) * HEX_VERTICES];
+        assert!((wall[0] - wall[2]).abs() < 0.1, "{wall:?}");
+        let body = v.colours[first(ParticleKind::BodySurface) * HEX_VERTICES];
+        assert!(body[0] > 2.0 * body[2]);
+        let fixed = ColourSettings {
+            auto_range: false,
+            fixed_min: 10.0,
+            fixed_max: 20.0,
+            ..ColourSettings::default()
+        };
+        assert_eq!(particle_vertices(sim, &fixed).range, (10.0, 20.0));
     }
 
     #[test]
