@@ -467,7 +467,9 @@ fn status_section(ui: &mut egui::Ui, p: &PanelParams, state: &PanelState) {
         "{:.0} steps/s   real-time factor {:.3}",
         s.steps_per_second, s.real_time_factor
     );
-    if s.behind && !p.clock.paused {
+    if s.steps_per_second == 0.0 && !p.clock.paused && !s.finished && !s.failed {
+        ui.label("measuring steps/s and real-time factor…");
+    } else if s.behind && !p.clock.paused {
         ui.colored_label(
             egui::Color32::from_rgb(230, 170, 40),
             format!("{rtf}  (behind real time)"),
