@@ -46,10 +46,12 @@ pub fn build_scene(case: &CaseFile, file: &str) -> Result<Scene, CaseError> {
         .map(|b| b.y_max)
         .fold(0.0, f64::max);
     let wedge = case.wedge.as_ref().map(|w| {
-        let geometry = Wedge {
-            deadrise: w.deadrise_deg.to_radians(),
-            breadth: w.breadth,
-        };
+        let geometry = Wedge::new(
+            w.deadrise_deg.to_radians(),
+            w.breadth,
+            l0,
+            w.interior_layers,
+        );
         let keel = DVec2::new(w.keel_x, water_level + w.drop_height);
         (w, geometry, keel)
     });
@@ -125,7 +127,7 @@ pub fn build_scene(case: &CaseFile, file: &str) -> Result<Scene, CaseError> {
         for (offset, kind) in shape.offsets.iter().zip(&shape.kinds) {
             particles.push(*kind, keel + *offset);
         }
-        top = top.max(keel.y + geometry.height());
+        top = top.max(keel.y + geometry.total_height());
         let g = case.fluid.gravity;
         let (motion, velocity) = match w.motion {
             MotionType::FreeFall => {
@@ -237,14 +239,11 @@ pub fn build_scene(case: &CaseFile, file: &str) -> Result<Scene, CaseError> {
     })
 }
 
-/// Signed distance of a body-frame point inside the wedge triangle, m
-/// (positive inside, negative outside; exact near the faces).
+/// Signed distance of a body-frame point (m) inside the wedge's hull, m
+/// (positive inside, negative outside; exact near the faces): the V-bottom,
+/// the vertical sides and the deck ([`Wedge::depths`]).
 fn depth_inside_wedge(wedge: &Wedge, p: DVec2) -> f64 {
-    let (sin_b, cos_b) = wedge.deadrise.sin_cos();
-    let to_right = p.y * cos_b - p.x * sin_b;
-    let to_left = p.y * cos_b + p.x * sin_b;
-    let to_top = wedge.height() - p.y;
-    to_right.min(to_left).min(to_top)
+    wedge.depths(p).into_iter().fold(f64::INFINITY, f64::min)
 }
 
 #[cfg(test)]

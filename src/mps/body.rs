@@ -43,20 +43,48 @@ pub struct BodyShape {
     pub surface_depth: f64,
 }
 
-/// A symmetric wedge, keel down: deadrise angle `β` (rad) between each face
-/// and the horizontal, breadth `B` (m) across the top.
+/// A symmetric wedge, keel down: deadrise angle `β` (rad) between each
+/// sloping face and the horizontal, breadth `B` (m) across the chines, on a
+/// rectangular superstructure: vertical sides at `x = ±B/2` rising from the
+/// chines and a flat deck `deck` (m) above them, at
+/// `y_top = (B/2) tan β + deck` over the keel. The superstructure is there
+/// so that the hull is nowhere thinner than its particle layers (as a real
+/// drop-test model's V-bottom sits on a box): a bare triangle tapers to zero
+/// thickness at the chines, where no layer of particles fits, and water
+/// flows through it.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Wedge {
     /// Deadrise angle β, rad.
     pub deadrise: f64,
-    /// Breadth across the top, m.
+    /// Breadth across the chines (and the deck), m.
     pub breadth: f64,
+    /// Height of the vertical sides from the chines to the deck, m; at least
+    /// the depth of the particle layers, `(1 + interior_layers) l0` (see
+    /// [`Wedge::new`]).
+    pub deck: f64,
 }
 
 impl Wedge {
-    /// Height from keel to top, m: `(B/2) tan β`.
+    /// A wedge of deadrise `deadrise` (rad) and breadth `breadth` (m) whose
+    /// sides rise `deck = (1 + interior_layers) l0` (m) above the chines: the
+    /// depth of its particle layers for spacing `l0` (m), so that the hull is
+    /// at least that thick everywhere.
+    pub fn new(deadrise: f64, breadth: f64, l0: f64, interior_layers: usize) -> Self {
+        Self {
+            deadrise,
+            breadth,
+            deck: (1 + interior_layers) as f64 * l0,
+        }
+    }
+
+    /// Height from keel to chines, m: `(B/2) tan β`.
     pub fn height(&self) -> f64 {
         0.5 * self.breadth * self.deadrise.tan()
+    }
+
+    /// Height from keel to deck, m: `(B/2) tan β + deck`.
+    pub fn total_height(&self) -> f64 {
+        self.height() + self.deck
     }
 
     /// Length of one sloping face from keel to chine, m: `(B/2) / cos β`.
@@ -69,22 +97,63 @@ impl Wedge {
         DVec2::new(self.deadrise.cos(), self.deadrise.sin())
     }
 
-    /// Cross-section area below a height `depth` above the keel, m²
-    /// (`depth² / tan β` while `depth` is below the top).
-    pub fn area_below(&self, depth: f64) -> f64 {
-        let d = depth.clamp(0.0, self.height());
-        d * d / self.deadrise.tan()
+    /// Corners of the hull, body frame (keel at the origin), m, anticlockwise:
+    /// keel, right chine, right deck corner, left deck corner, left chine.
+    pub fn corners(&self) -> [DVec2; 5] {
+        let (half, h, top) = (0.5 * self.breadth, self.height(), self.total_height());
+        [
+            DVec2::ZERO,
+            DVec2::new(half, h),
+            DVec2::new(half, top),
+            DVec2::new(-half, top),
+            DVec2::new(-half, h),
+        ]
     }
 
-    /// Particles of spacing `l0` (m) lining the wedge to a depth of
-    /// `1 + interior_layers` spacings, in layers that follow its faces:
-    /// layer `j` lies `(j + ½) l0` inside each face, its particles `l0`
-    /// apart along the face, starting from one particle on the keel line
-    /// (`x = 0`, at height `(j + ½) l0 / cos β`). Layer 0 holds the surface
-    /// particles (in the pressure equation), the others are interior
-    /// (number density only). A particle belongs to the face it is nearest;
-    /// near the keel and the chines, where two faces' layers meet, a
-    /// particle closer than `0.7 l0` to one already placed is left out.
+    /// Distances of a body-frame point `p` (m) inside each face of the hull,
+    /// m (positive inside): right slope, left slope, right side, left side,
+    /// deck. The point is inside the hull when all are positive.
+    pub fn depths(&self, p: DVec2) -> [f64; 5] {
+        let (sin_b, cos_b) = self.deadrise.sin_cos();
+        let half = 0.5 * self.breadth;
+        [
+            p.y * cos_b - p.x * sin_b,
+            p.y * cos_b + p.x * sin_b,
+            half - p.x,
+            half + p.x,
+            self.total_height() - p.y,
+        ]
+    }
+
+    /// Cross-section area of the hull below a height `depth` above the keel,
+    /// m²: `depth² / tan β` up to the chines, then the V's `(B/2)² tan β`
+    /// plus `B (depth - (B/2) tan β)` between the sides, up to the deck.
+    pub fn area_below(&self, depth: f64) -> f64 {
+        let h = self.height();
+        let d = depth.clamp(0.0, self.total_height());
+        if d <= h {
+            d * d / self.deadrise.tan()
+        } else {
+            h * h / self.deadrise.tan() + self.breadth * (d - h)
+        }
+    }
+
+    /// Particles of spacing `l0` (m) lining the hull to a depth of
+    /// `1 + interior_layers` spacings, in layers that follow its five faces
+    /// (the two sloping faces, the two vertical sides, the deck): layer `j`
+    /// lies `(j + ½) l0` inside each face. On the sloping faces its particles
+    /// are `l0` apart along the face, starting from one particle on the keel
+    /// line (`x = 0`, at height `(j + ½) l0 / cos β`); on the sides and the
+    /// deck they are spread evenly, about `l0` apart, between the corners
+    /// where the layer meets its neighbouring faces' layers. Layer 0 holds
+    /// the surface particles (in the pressure equation), the others are
+    /// interior (number density only). A particle belongs to the face whose
+    /// layer it was placed on; near the keel and the corners, where two
+    /// faces' layers meet, and where the hull is thinner than two stacks of
+    /// layers (the deck's and the bottom's), a particle closer than `0.7 l0`
+    /// to one already placed is left out. The deck should be at least
+    /// `(1 + interior_layers) l0` above the chines ([`Wedge::new`]), or the
+    /// chines are left without particles.
     ///
     /// Why not the fluid's square lattice: cut by a sloping face, it leaves
     /// the surface particles at depths anywhere in `(0, l0)`, a staircase;
@@ -93,34 +162,42 @@ impl Wedge {
     /// is under pressure, and the integrated force comes out low.
     pub fn particles(&self, l0: f64, interior_layers: usize) -> BodyShape {
         let (sin_b, cos_b) = self.deadrise.sin_cos();
-        let height = self.height();
         let half = 0.5 * self.breadth;
+        let top = self.total_height();
         let along_right = DVec2::new(cos_b, sin_b);
         let inward_right = DVec2::new(-sin_b, cos_b);
         let right_normal = DVec2::new(sin_b, -cos_b);
         let left_normal = DVec2::new(-sin_b, -cos_b);
         let keel_normal = 0.5 * (right_normal + left_normal);
-        let normals = [right_normal, left_normal, DVec2::Y, keel_normal];
-        let depths = |p: DVec2| {
-            [
-                p.y * cos_b - p.x * sin_b,
-                p.y * cos_b + p.x * sin_b,
-                height - p.y,
-            ]
-        };
+        // Face of each particle: 0 right slope, 1 left slope, 2 right side,
+        // 3 left side, 4 deck, 5 keel (both sloping faces).
+        let normals = [
+            right_normal,
+            left_normal,
+            DVec2::X,
+            -DVec2::X,
+            DVec2::Y,
+            keel_normal,
+        ];
+        let tolerance = 1e-9 * l0;
         let min_spacing_sq = (0.7 * l0) * (0.7 * l0);
         let mut shape = BodyShape {
-            outline: vec![
-                DVec2::ZERO,
-                DVec2::new(half, height),
-                DVec2::new(-half, height),
-            ],
+            outline: self.corners().to_vec(),
             surface_depth: 0.5 * l0,
             ..BodyShape::default()
         };
-        // Face of each particle: 0 right, 1 left, 2 top, 3 keel (both sloping faces).
         let mut face_of = Vec::new();
         let mirror = |p: DVec2| DVec2::new(-p.x, p.y);
+        // `n + 1` points spread evenly from `a` to `b`, about `l0` apart (one
+        // at the midpoint when they are closer than `0.7 l0`).
+        let spread = |a: DVec2, b: DVec2| -> Vec<DVec2> {
+            let length = a.distance(b);
+            if length < 0.7 * l0 {
+                return vec![a.lerp(b, 0.5)];
+            }
+            let n = ((length / l0).round() as usize).max(1);
+            (0..=n).map(|k| a.lerp(b, k as f64 / n as f64)).collect()
+        };
         for layer in 0..=interior_layers {
             let offset = (layer as f64 + 0.5) * l0;
             let kind = if layer == 0 {
@@ -128,14 +205,39 @@ impl Wedge {
             } else {
                 ParticleKind::BodyInterior
             };
+            // Is `p` at least `offset` inside every face (within round-off)?
+            let within = |p: DVec2| self.depths(p).iter().all(|&d| d > offset - tolerance);
             let mut candidates = Vec::new();
             let keel_point = DVec2::new(0.0, offset / cos_b);
-            candidates.push((keel_point, 3));
-            let first = offset * self.deadrise.tan();
-            for k in 1.. {
-                let p = along_right * (first + k as f64 * l0) + inward_right * offset;
-                if depths(p)[2] < offset {
-                    break;
+            candidates.push((keel_point, 5));
+            // Sloping faces, from the keel to the corner with the sides' (or
+            // the deck's) layer, at `t` along the face from the keel point:
+            // `l0` apart, with one more on the corner itself. Where the last
+            // step falls short of the corner by less than `0.7 l0`, the
+            // corner would be crowded out and leave a gap of up to `1.7 l0`
+            // at the chine: by `0.4 l0` or more, the last one moves to
+            // halfway between its predecessor and the corner; by less, it
+            // stands for the corner.
+            let to_side = (half - offset) / cos_b;
+            let to_deck = (top - offset - offset / cos_b) / sin_b;
+            let corner = to_side.min(to_deck);
+            let mut along: Vec<f64> = (1..)
+                .map(|k| k as f64 * l0)
+                .take_while(|&t| t <= corner + tolerance)
+                .collect();
+            let last = along.last().copied().unwrap_or(0.0);
+            if corner - last >= 0.7 * l0 {
+                along.push(corner);
+            } else if corner - last >= 0.4 * l0 && !along.is_empty() {
+                let before = along.len().checked_sub(2).map_or(0.0, |m| along[m]);
+                let n = along.len();
+                along[n - 1] = 0.5 * (before + corner);
+                along.push(corner);
+            }
+            for t in along {
+                let p = keel_point + along_right * t;
+                if !within(p) {
+                    continue;
                 }
                 if 2.0 * p.x < 0.7 * l0 {
                     // Too close to its mirror image (steep wedges): the
@@ -145,18 +247,33 @@ impl Wedge {
                 candidates.push((p, 0));
                 candidates.push((mirror(p), 1));
             }
-            let y = height - offset;
-            let columns = (half / l0).ceil() as i64;
-            for i in -columns..=columns {
-                let p = DVec2::new(i as f64 * l0, y);
-                let d = depths(p);
-                if offset < d[0] && offset < d[1] {
+            // Sides, from the corner with the slope's layer up to the deck's.
+            let x = half - offset;
+            let bottom = x * self.deadrise.tan() + offset / cos_b;
+            let deck_y = top - offset;
+            if x > 0.0 && bottom <= deck_y {
+                for p in spread(DVec2::new(x, bottom), DVec2::new(x, deck_y)) {
                     candidates.push((p, 2));
+                    candidates.push((mirror(p), 3));
+                }
+            }
+            // Deck, between the corners with the sides' layers (or with the
+            // slopes' layers where those meet it first), in mirror pairs.
+            let reach = x.min((deck_y - offset / cos_b) / self.deadrise.tan());
+            if reach >= 0.0 {
+                let points = spread(DVec2::new(reach, deck_y), DVec2::new(-reach, deck_y));
+                let pairs = points.len().div_ceil(2);
+                for p in &points[..pairs] {
+                    if p.x.abs() < 0.35 * l0 {
+                        candidates.push((DVec2::new(0.0, deck_y), 4));
+                    } else {
+                        candidates.push((*p, 4));
+                        candidates.push((mirror(*p), 4));
+                    }
                 }
             }
             for (p, face) in candidates {
-                let d = depths(p);
-                let inside = d.iter().all(|&d| d > 0.0);
+                let inside = self.depths(p).iter().all(|&d| d > 0.0);
                 let crowded = shape
                     .offsets
                     .iter()
@@ -177,19 +294,22 @@ impl Wedge {
         }
         // Each surface particle stands for the stretch of its face between
         // the midpoints to its neighbours along it, the end ones reaching the
-        // keel and the chines; the keel particle for a stretch of each
-        // sloping face.
+        // face's corners; the keel particle for a stretch of each sloping
+        // face.
         let mut lengths = vec![0.0; face_of.len()];
+        let h = self.height();
         let faces = [
             (0, along_right, 0.0, self.face_length()),
             (1, mirror(along_right), 0.0, self.face_length()),
-            (2, DVec2::X, -half, half),
+            (2, DVec2::Y, h, top),
+            (3, DVec2::Y, h, top),
+            (4, DVec2::X, -half, half),
         ];
         for (face, direction, start, end) in faces {
             let mut members: Vec<(f64, usize)> = face_of
                 .iter()
                 .enumerate()
-                .filter(|(_, f)| **f == Some(face) || (face < 2 && **f == Some(3)))
+                .filter(|(_, f)| **f == Some(face) || (face < 2 && **f == Some(5)))
                 .map(|(k, _)| (shape.offsets[k].dot(direction), k))
                 .collect();
             members.sort_by(|a, b| a.0.total_cmp(&b.0));
@@ -286,11 +406,8 @@ mod tests {
     #[test]
     fn wedge_particles_are_spaced_and_have_a_single_keel() {
         for deg in [5.0f64, 30.0, 45.0, 60.0, 85.0] {
-            let w = Wedge {
-                deadrise: deg.to_radians(),
-                breadth: 0.3,
-            };
             let l0 = 0.01;
+            let w = Wedge::new(deg.to_radians(), 0.3, l0, 2);
             let shape = w.particles(l0, 2);
             for (i, p) in shape.offsets.iter().enumerate() {
                 for q in &shape.offsets[i + 1..] {
@@ -315,16 +432,17 @@ mod tests {
 
     #[test]
     fn surface_particles_lie_half_a_spacing_inside_their_face() {
-        let w = Wedge {
-            deadrise: 30f64.to_radians(),
-            breadth: 0.4,
-        };
         let l0 = 0.01;
+        let w = Wedge::new(30f64.to_radians(), 0.4, l0, 2);
         let shape = w.particles(l0, 2);
         let (sin_b, cos_b) = w.deadrise.sin_cos();
         let mut on_right_face = 0;
         for (k, p) in shape.offsets.iter().enumerate() {
-            if shape.kinds[k] == ParticleKind::BodySurface && shape.normals[k].x > 0.0 {
+            // The right sloping face's (the right side's normal is +x too).
+            if shape.kinds[k] == ParticleKind::BodySurface
+                && shape.normals[k].x > 0.0
+                && shape.normals[k].y < 0.0
+            {
                 let depth = p.y * cos_b - p.x * sin_b;
                 assert!((depth - 0.5 * l0).abs() < 1e-12, "depth {depth} at {p}");
                 on_right_face += 1;
@@ -345,11 +463,8 @@ mod tests {
     fn hydrostatic_pressure_integrates_to_the_displaced_weight() {
         let (rho, g) = (1000.0, 9.81);
         for deg in [10.0f64, 20.0, 30.0, 45.0, 60.0] {
-            let wedge = Wedge {
-                deadrise: deg.to_radians(),
-                breadth: 0.4,
-            };
             let l0 = 0.01;
+            let wedge = Wedge::new(deg.to_radians(), 0.4, l0, 2);
             let body = RigidBody {
                 wedge,
                 motion: BodyMotion::Fixed,
@@ -378,15 +493,78 @@ mod tests {
         }
     }
 
+    /// The hull's perimeter now includes the two sides, `deck` each, above
+    /// the chines, and the deck, `B`, in place of the bare triangle's top.
     #[test]
     fn face_lengths_sum_to_the_perimeter() {
-        let w = Wedge {
-            deadrise: 30f64.to_radians(),
-            breadth: 0.4,
-        };
-        let shape = w.particles(0.01, 2);
-        let total: f64 = shape.face_lengths.iter().sum();
-        let perimeter = 2.0 * w.face_length() + w.breadth;
-        assert!((total - perimeter).abs() < 1e-9);
+        for deg in [5.0f64, 10.0, 30.0, 45.0, 85.0] {
+            for l0 in [0.01, 0.02] {
+                let w = Wedge::new(deg.to_radians(), 0.4, l0, 2);
+                let shape = w.particles(l0, 2);
+                let total: f64 = shape.face_lengths.iter().sum();
+                let perimeter = 2.0 * w.face_length() + 2.0 * w.deck + w.breadth;
+                assert!(
+                    (total - perimeter).abs() < 1e-9,
+                    "{deg}°, l0 = {l0}: {total} m against {perimeter} m"
+                );
+            }
+        }
+    }
+
+    /// No holes: every point of the hull's boundary, the chines of flat
+    /// wedges included, lies within about `l0` of a surface particle (the
+    /// layer is `l0/2` inside its face and its particles about `l0` apart,
+    /// so the nearest one is some `0.5..0.8 l0` away; 1.0 l0 allowed); and
+    /// the particles are placed in mirror pairs.
+    #[test]
+    fn surface_particles_line_the_whole_hull() {
+        for deg in [5.0f64, 10.0, 45.0] {
+            for l0 in [0.01, 0.02] {
+                let w = Wedge::new(deg.to_radians(), 0.4, l0, 2);
+                let shape = w.particles(l0, 2);
+                let surface: Vec<DVec2> = shape
+                    .offsets
+                    .iter()
+                    .zip(&shape.kinds)
+                    .filter(|(_, k)| **k == ParticleKind::BodySurface)
+                    .map(|(p, _)| *p)
+                    .collect();
+                let corners = w.corners();
+                for (c, &a) in corners.iter().enumerate() {
+                    let b = corners[(c + 1) % corners.len()];
+                    let steps = (a.distance(b) / (0.05 * l0)).ceil() as usize;
+                    for s in 0..=steps {
+                        let point = a.lerp(b, s as f64 / steps as f64);
+                        let nearest = surface
+                            .iter()
+                            .map(|p| p.distance(point))
+                            .fold(f64::INFINITY, f64::min);
+                        assert!(
+                            nearest <= 1.0 * l0,
+                            "{deg}°, l0 = {l0}: hole at {point}, nearest particle {nearest} m"
+                        );
+                    }
+                }
+                for p in &shape.offsets {
+                    assert!(
+                        shape
+                            .offsets
+                            .iter()
+                            .any(|q| (*q - DVec2::new(-p.x, p.y)).length() < 1e-12),
+                        "{deg}°, l0 = {l0}: {p} has no mirror image"
+                    );
+                    assert!(w.depths(*p).iter().all(|&d| d > 0.0), "{p} outside");
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn area_below_the_chines_is_the_v_and_above_adds_the_box() {
+        let w = Wedge::new(45f64.to_radians(), 0.4, 0.01, 2);
+        assert!((w.area_below(0.1) - 0.01).abs() < 1e-12);
+        assert!((w.area_below(w.height()) - 0.04).abs() < 1e-12);
+        assert!((w.area_below(0.22) - (0.04 + 0.4 * 0.02)).abs() < 1e-12);
+        assert!((w.area_below(1.0) - (0.04 + 0.4 * w.deck)).abs() < 1e-12);
     }
 }
