@@ -697,14 +697,16 @@ impl Simulation {
             .map(|&i| {
                 let i = i as usize;
                 let xi = p.position[i];
-                let r2 = lap.radius * lap.radius;
+                // Exactly the fill's test, `weight(r) > 0`: `r² < r_e²` is
+                // not, since `r_e / r - 1` rounds to 0 for `r` within an ulp
+                // of `r_e`, and a row counted longer than it is filled leaves
+                // column-0 entries behind (out-of-bounds in the sweeps).
                 1 + list
                     .of(i)
                     .iter()
                     .filter(|&&j| {
-                        let d2 = (p.position[j as usize] - xi).length_squared();
-                        // The same test as `weight(r) > 0` in the fill below.
-                        unknown_of[j as usize] != NOT_UNKNOWN && d2 > 0.0 && d2 < r2
+                        unknown_of[j as usize] != NOT_UNKNOWN
+                            && weight((p.position[j as usize] - xi).length(), lap.radius) > 0.0
                     })
                     .count()
             })
