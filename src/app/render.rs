@@ -592,10 +592,11 @@ mod tests {
         let n = sim.particles().len();
         let v = particle_vertices(sim, &ColourSettings::default());
         assert_eq!(v.particles, n);
-        assert_eq!(v.outline_segments, 3);
-        assert_eq!(v.positions.len(), n * HEX_VERTICES + 3 * 4);
+        // The hull's five corners: keel, chines, deck corners.
+        assert_eq!(v.outline_segments, 5);
+        assert_eq!(v.positions.len(), n * HEX_VERTICES + 5 * 4);
         assert_eq!(v.colours.len(), v.positions.len());
-        assert_eq!(v.indices.len(), n * 18 + 3 * 6);
+        assert_eq!(v.indices.len(), n * 18 + 5 * 6);
         assert!(v.indices.iter().all(|&i| (i as usize) < v.positions.len()));
         // Walls are grey (equal channels), the wedge is orange (red > blue).
         let p = sim.particles();

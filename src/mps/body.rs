@@ -165,7 +165,6 @@ impl Wedge {
         let half = 0.5 * self.breadth;
         let top = self.total_height();
         let along_right = DVec2::new(cos_b, sin_b);
-        let inward_right = DVec2::new(-sin_b, cos_b);
         let right_normal = DVec2::new(sin_b, -cos_b);
         let left_normal = DVec2::new(-sin_b, -cos_b);
         let keel_normal = 0.5 * (right_normal + left_normal);
