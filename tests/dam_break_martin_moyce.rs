@@ -81,7 +81,7 @@ fn report(errors: &[(f64, f64, f64)]) -> f64 {
 /// front leads the data by 20% at T = 1.19 falling to 15% at T = 1.83
 /// (10% at T = 2.98), the same at a/l0 = 40 as at 20, and with every
 /// solver setting tried (Laplacian radius 3.1, collision distance 0.85,
-/// CMPS gradient, β 0.95, Courant 0.1, source relaxation 0.5). The lead
+/// β 0.95, Courant 0.1, source relaxation 0.5). The lead
 /// builds up between T = 0.4 and 1.2 while the late slope dZ/dT (1.41)
 /// matches the experiment's (1.34): the signature of the gate-lifting delay
 /// of the experiment that VALIDATION.md names, which an instantly released

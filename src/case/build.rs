@@ -216,7 +216,6 @@ pub fn build_scene(case: &CaseFile, file: &str) -> Result<Scene, CaseError> {
         compressibility: s.compressibility,
         source_relaxation: s.source_relaxation,
         clamp_negative_pressure: s.clamp_negative_pressure,
-        gradient: s.gradient,
         threads: s.threads,
     };
     let fluid = FluidProperties {

@@ -172,8 +172,6 @@ pub struct SolverSection {
     pub source_relaxation: f64,
     /// Clamp negative pressures to zero.
     pub clamp_negative_pressure: bool,
-    /// Pressure-gradient model: `minimum_pressure` (Koshizuka) or `cmps`.
-    pub gradient: crate::mps::GradientModel,
     /// Solver threads, 0 for all cores.
     pub threads: usize,
 }
@@ -197,7 +195,6 @@ impl Default for SolverSection {
             compressibility: s.compressibility,
             source_relaxation: s.source_relaxation,
             clamp_negative_pressure: s.clamp_negative_pressure,
-            gradient: s.gradient,
             threads: s.threads,
         }
     }

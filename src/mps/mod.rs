@@ -17,6 +17,5 @@ pub use kernel::{KernelConstants, LatticeConstants, weight};
 pub use neighbours::{Aabb, CellGrid, NeighbourList};
 pub use particles::{ParticleKind, Particles, PressureCondition};
 pub use simulation::{
-    FluidProperties, GradientModel, PhaseTimes, SimError, Simulation, SimulationSetup,
-    SolverSettings, StepStats,
+    FluidProperties, PhaseTimes, SimError, Simulation, SimulationSetup, SolverSettings, StepStats,
 };

@@ -80,36 +80,6 @@ pub fn gradient_with_reference(
     sum * (DIMENSION / constants.n0)
 }
 
-/// CMPS gradient (Khayyer & Gotoh 2008) for one particle:
-/// `(d/n0) Σ_{j≠i} [(P_i+P_j) - (P̂_i+P̂_j)] r_ij w(|r_ij|)/|r_ij|²`, `P̂` the
-/// neighbourhood minimum of each particle, over neighbours where `counts(j)`.
-pub fn cmps_gradient_at(
-    i: usize,
-    positions: &[DVec2],
-    values: &[f64],
-    minimum: &[f64],
-    neighbours: &NeighbourList,
-    constants: &LatticeConstants,
-    counts: impl Fn(usize) -> bool,
-) -> DVec2 {
-    let p = positions[i];
-    let mut sum = DVec2::ZERO;
-    for &j in neighbours.of(i) {
-        let j = j as usize;
-        if !counts(j) {
-            continue;
-        }
-        let r_ij = positions[j] - p;
-        let r2 = r_ij.length_squared();
-        let w = weight(r2.sqrt(), constants.radius);
-        if w > 0.0 {
-            let difference = (values[i] + values[j]) - (minimum[i] + minimum[j]);
-            sum += r_ij * (difference * w / r2);
-        }
-    }
-    sum * (DIMENSION / constants.n0)
-}
-
 /// Laplacian model `<∇²φ>_i = (2d/(λ n0)) Σ_{j≠i} (φ_j - φ_i) w(|r_ij|)`
 /// (Eq. 10, bracket as intended) for one particle, over neighbours where `counts(j)`.
 pub fn laplacian_at(

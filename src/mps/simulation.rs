@@ -9,9 +9,7 @@ use rayon::prelude::*;
 use super::body::{BodyMotion, RigidBody};
 use super::kernel::{KernelConstants, weight};
 use super::neighbours::{Aabb, CellGrid, NeighbourList};
-use super::operators::{
-    DIMENSION, cmps_gradient_at, gradient_with_reference, number_density, vector_laplacian_at,
-};
+use super::operators::{DIMENSION, gradient_with_reference, number_density, vector_laplacian_at};
 use super::particles::{ParticleKind, Particles, PressureCondition};
 use super::ppe::{Iccg, SolveReport, SolverLimits, SparseSymmetric};
 
@@ -58,8 +56,6 @@ pub struct SolverSettings {
     pub source_relaxation: f64,
     /// Clamp negative pressures to zero after the solve.
     pub clamp_negative_pressure: bool,
-    /// Pressure-gradient model.
-    pub gradient: GradientModel,
     /// Solver threads (0: as many as the machine has).
     pub threads: usize,
 }
@@ -81,21 +77,9 @@ impl Default for SolverSettings {
             compressibility: 0.45e-9,
             source_relaxation: 0.2,
             clamp_negative_pressure: true,
-            gradient: GradientModel::MinimumPressure,
             threads: 0,
         }
     }
-}
-
-/// Pressure-gradient model of the correction step.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum GradientModel {
-    /// Koshizuka's stabilised form, Eq. 8 with `P_i` replaced by `P̂_i`.
-    MinimumPressure,
-    /// CMPS (Khayyer & Gotoh 2008): `(d/n0) Σ [(P_i+P_j) - (P̂_i+P̂_j)] r_ij w/|r_ij|²`,
-    /// antisymmetric in i and j, so it conserves linear momentum.
-    Cmps,
 }
 
 /// Everything a simulation starts from.
@@ -837,7 +821,6 @@ impl Simulation {
                     .fold(p.pressure[i], |m, j| m.min(p.pressure[j]));
             });
         let minimum = &self.minimum_pressure;
-        let model = self.settings.gradient;
         self.scratch_vectors
             .par_iter_mut()
             .enumerate()
@@ -846,20 +829,15 @@ impl Simulation {
                 if p.kind[i] != ParticleKind::Fluid {
                     return;
                 }
-                let grad = match model {
-                    GradientModel::MinimumPressure => gradient_with_reference(
-                        i,
-                        minimum[i],
-                        &p.position,
-                        &p.pressure,
-                        list,
-                        &c,
-                        counts,
-                    ),
-                    GradientModel::Cmps => {
-                        cmps_gradient_at(i, &p.position, &p.pressure, minimum, list, &c, counts)
-                    }
-                };
+                let grad = gradient_with_reference(
+                    i,
+                    minimum[i],
+                    &p.position,
+                    &p.pressure,
+                    list,
+                    &c,
+                    counts,
+                );
                 *du = -grad * factor;
             });
         let du = &self.scratch_vectors;
