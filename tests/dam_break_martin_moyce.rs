@@ -78,8 +78,8 @@ fn report(errors: &[(f64, f64, f64)]) -> f64 {
 /// The requirement: within 15% at every tabulated T from 1.0 to 3.0.
 ///
 /// KNOWN FAILURE, kept visible (`cargo test --release -- --ignored`): the
-/// front leads the data by 20% at T = 1.19 falling to 15% at T = 1.83
-/// (10% at T = 2.98), the same at a/l0 = 40 as at 20, and with every
+/// front leads the data by 20% at T = 1.19 falling to 14.6% at T = 1.83
+/// (8.7% at T = 2.98), the same at a/l0 = 40 as at 20, and with every
 /// solver setting tried (Laplacian radius 3.1, collision distance 0.85,
 /// β 0.95, Courant 0.1, source relaxation 0.5). The lead
 /// builds up between T = 0.4 and 1.2 while the late slope dZ/dT (1.41)
@@ -87,7 +87,7 @@ fn report(errors: &[(f64, f64, f64)]) -> f64 {
 /// of the experiment that VALIDATION.md names, which an instantly released
 /// column does not have. Public MPS codes lead by 8-16% here.
 #[test]
-#[ignore = "known failure: the front leads Martin & Moyce by 15-20% for T < 1.98 (see doc comment)"]
+#[ignore = "known failure: the front leads Martin & Moyce by 15.5-20% for T < 1.83 (see doc comment)"]
 fn surge_front_within_15_percent_for_every_t_from_1_to_3() {
     let errors = front_errors();
     report(&errors);

@@ -6,13 +6,18 @@ use mps_lab::case::CaseFile;
 use mps_lab::run::Run;
 
 fn drop(deadrise: f64, height: f64, until: f64) -> Run {
-    let set = vec![
+    drop_in(deadrise, height, until, &[])
+}
+
+fn drop_in(deadrise: f64, height: f64, until: f64, extra: &[&str]) -> Run {
+    let mut set = vec![
         "solver.l0=0.02".to_string(),
         format!("wedge.deadrise_deg={deadrise}"),
         format!("wedge.drop_height={height}"),
         format!("case.end_time={until}"),
         "wedge.probe_distances=[0.02]".to_string(),
     ];
+    set.extend(extra.iter().map(|s| s.to_string()));
     let case = CaseFile::load("cases/wedge45_drop.toml".as_ref(), &set).expect("case loads");
     let mut run = Run::new(case, "extremes").expect("scene builds");
     while !run.finished() {
@@ -55,7 +60,10 @@ fn steep_85_degree_wedge_enters_cleanly() {
 #[test]
 fn two_metre_drop_hits_at_6_3_m_per_s_and_stays_finite() {
     // Free fall from 2 m: sqrt(2 g h) = 6.26 m/s; run 0.1 s past impact.
-    let run = drop(30.0, 2.0, 0.74);
+    // The slam throws spray over the paper tank's 0.8 m walls (a particle
+    // crossed the left wall top at 0.95 m, 0.06 s after impact, and left the
+    // domain): the walls are raised to 1.6 m, out of the spray's reach in 0.1 s.
+    let run = drop_in(30.0, 2.0, 0.74, &["tank.height=1.6"]);
     let v = impact_speed(&run);
     assert!(
         (v - (2.0f64 * 9.81 * 2.0).sqrt()).abs() < 0.05,

@@ -34,19 +34,15 @@ const TOLERANCE: f64 = 0.05;
 /// Largest level rise over the nominal level accepted, as a share of the depth.
 const LEVEL_RISE: f64 = 0.03;
 
-/// KNOWN FAILURE, kept visible (`cargo test --release -- --ignored`): the
-/// ratio sits at 0.937-0.955 (0.960 on an earlier build), straddling the
-/// 5 % band: the last digits move with round-off through the chaotic
-/// sloshing (a change of the preconditioner's block layout, or of the
-/// tolerance from 1e-6 to 0.9e-6, moves it by 0.005-0.01). The deficit of
-/// about 5 % is the method's: on average 2.3 % of the wedge's submerged
-/// surface particles fall below `β n0` (the water stands a little off the
-/// wall) and carry `P = 0`, and the wetted face reads a level ~1 mm below
-/// the open water's. The force formula itself is checked alone by the unit
-/// test `hydrostatic_pressure_integrates_to_the_displaced_weight` (within
-/// 3 % for 10-60°).
+/// Measured 0.954 of ρ g A against the open water's level: inside the 5 %
+/// band, but with half a percent to spare. Before wall and wedge-surface
+/// particles got their own free-surface threshold (0.90 instead of 0.97),
+/// 2.3 % of the submerged surface particles carried P = 0 and the ratio
+/// read 0.937-0.960 from build to build (round-off through the sloshing
+/// moves the last digit). The rest of the deficit: the wetted face reads a
+/// level about 1 mm below the open water's. The force formula alone is
+/// checked by the unit test `hydrostatic_pressure_integrates_to_the_displaced_weight`.
 #[test]
-#[ignore = "known failure: 5-6 % short of rho g A, at the edge of the 5 % band (see doc comment)"]
 fn fixed_wedge_carries_the_weight_of_the_displaced_water() {
     let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("cases/wedge45_archimedes.toml");
     let case = CaseFile::load(&path, &[]).expect("the case file is valid");

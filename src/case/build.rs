@@ -207,6 +207,7 @@ pub fn build_scene(case: &CaseFile, file: &str) -> Result<Scene, CaseError> {
         radius_number_density: s.radius_number_density,
         radius_laplacian: s.radius_laplacian,
         surface_threshold: s.surface_threshold,
+        solid_surface_threshold: s.solid_surface_threshold,
         ppe_tolerance: s.ppe_tolerance,
         ppe_min_iterations: s.ppe_min_iterations,
         ppe_max_iterations: s.ppe_max_iterations,

@@ -154,6 +154,8 @@ pub struct SolverSection {
     pub radius_laplacian: f64,
     /// Free-surface (Dirichlet) threshold β.
     pub surface_threshold: f64,
+    /// Free-surface threshold of wall and wedge-surface particles.
+    pub solid_surface_threshold: f64,
     /// Pressure-solve relative residual tolerance.
     pub ppe_tolerance: f64,
     /// Pressure-solve iterations at least.
@@ -186,6 +188,7 @@ impl Default for SolverSection {
             radius_number_density: s.radius_number_density,
             radius_laplacian: s.radius_laplacian,
             surface_threshold: s.surface_threshold,
+            solid_surface_threshold: s.solid_surface_threshold,
             ppe_tolerance: s.ppe_tolerance,
             ppe_min_iterations: s.ppe_min_iterations,
             ppe_max_iterations: s.ppe_max_iterations,
@@ -420,6 +423,12 @@ impl CaseFile {
         v.range(
             "solver.surface_threshold",
             s.surface_threshold,
+            Bound::Above(0.0),
+            Bound::Below(1.0),
+        )?;
+        v.range(
+            "solver.solid_surface_threshold",
+            s.solid_surface_threshold,
             Bound::Above(0.0),
             Bound::Below(1.0),
         )?;

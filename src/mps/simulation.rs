@@ -35,8 +35,14 @@ pub struct SolverSettings {
     pub radius_number_density: f64,
     /// Interaction radius for the Laplacian, in units of `l0`.
     pub radius_laplacian: f64,
-    /// Free-surface (Dirichlet) threshold β: a particle with `n* < β n0` has `P = 0`.
+    /// Free-surface (Dirichlet) threshold β: a fluid particle with `n* < β n0` has `P = 0`.
     pub surface_threshold: f64,
+    /// The same threshold for wall and body-surface particles. Their solid
+    /// side is always full, so water standing a little off the wall lowers
+    /// their `n*` by a few percent without exposing them to air; with the
+    /// fluid's β such wetted particles got `P = 0` (2.3 % of a fixed wedge's
+    /// submerged surface particles).
+    pub solid_surface_threshold: f64,
     /// Relative residual at which the pressure solve has converged.
     pub ppe_tolerance: f64,
     /// Pressure-solve iterations always done.
@@ -68,6 +74,7 @@ impl Default for SolverSettings {
             radius_number_density: 2.1,
             radius_laplacian: 4.0,
             surface_threshold: 0.97,
+            solid_surface_threshold: 0.90,
             ppe_tolerance: 1e-6,
             ppe_min_iterations: 10,
             ppe_max_iterations: 100,
@@ -593,7 +600,9 @@ impl Simulation {
     /// free-surface particle, whose equations would be singular.
     /// Returns the number of free-surface particles.
     fn set_boundary_conditions(&mut self) -> usize {
-        let threshold = self.settings.surface_threshold * self.constants.number_density.n0;
+        let n0 = self.constants.number_density.n0;
+        let fluid_threshold = self.settings.surface_threshold * n0;
+        let solid_threshold = self.settings.solid_surface_threshold * n0;
         let p = &mut self.particles;
         p.condition
             .par_iter_mut()
@@ -601,7 +610,13 @@ impl Simulation {
             .for_each(|(c, (k, n))| {
                 *c = if !k.in_pressure_equation() {
                     PressureCondition::Excluded
-                } else if *n < threshold {
+                } else if *n
+                    < if k.is_solid() {
+                        solid_threshold
+                    } else {
+                        fluid_threshold
+                    }
+                {
                     PressureCondition::FreeSurface
                 } else {
                     PressureCondition::Interior
