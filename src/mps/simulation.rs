@@ -143,8 +143,9 @@ pub struct StepStats {
     pub ppe_unknowns: usize,
     /// Particles on the free surface.
     pub free_surface_particles: usize,
-    /// Largest fluid speed before the step, m/s.
-    pub max_fluid_speed: f64,
+    /// Largest speed before the step (fluid particles and the body), m/s:
+    /// the one the Courant condition used.
+    pub max_speed: f64,
     /// Wall time per phase.
     pub phases: PhaseTimes,
 }
@@ -329,7 +330,11 @@ impl Simulation {
     /// The time step the next step will use: `min(max_dt, C l0 / u_max)`, s,
     /// with `u_max` over fluid particles and the body.
     pub fn next_dt(&self) -> f64 {
-        let speed = self.max_speed();
+        self.dt_for_speed(self.max_speed())
+    }
+
+    /// `min(max_dt, C l0 / speed)`, s, for a largest speed in m/s.
+    fn dt_for_speed(&self, speed: f64) -> f64 {
         if speed > 0.0 {
             self.settings
                 .max_dt
@@ -418,8 +423,8 @@ impl Simulation {
 
     fn step_inner(&mut self) -> Result<StepStats, SimError> {
         let mut phases = PhaseTimes::default();
-        let max_fluid_speed = self.max_speed();
-        let dt = self.next_dt();
+        let max_speed = self.max_speed();
+        let dt = self.dt_for_speed(max_speed);
 
         // 1. Explicit predictor: u* = u + Δt (ν ∇²u + g), r* = r + Δt u*; the
         // body moves with its velocity of the last step.
@@ -500,7 +505,7 @@ impl Simulation {
             ppe: report,
             ppe_unknowns: self.matrix.rows(),
             free_surface_particles,
-            max_fluid_speed,
+            max_speed,
             phases,
         })
     }
