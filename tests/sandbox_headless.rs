@@ -149,3 +149,23 @@ fn saved_case_opens_again() {
     let back = CaseFile::load(&path, &[]).expect("the saved case loads");
     assert_eq!(back, case);
 }
+
+/// A drop from the top of the panel's range must still reach the water
+/// before the run ends: the case's 0.5 s would stop a 2 m drop mid-air
+/// (its fall takes 0.64 s).
+#[test]
+fn a_high_drop_runs_past_its_impact() {
+    let case = CaseFile::parse(DEFAULT_CASE, DEFAULT_CASE_NAME, &[]).expect("valid");
+    assert_eq!(case.case.end_time, 0.5);
+    let high =
+        mps_lab::app::case_with_drop(&case, &drop_request(45.0, 2.0), "test").expect("valid drop");
+    let fall = (2.0 * 2.0 / case.fluid.gravity).sqrt();
+    assert!((high.case.end_time - (fall + mps_lab::app::AFTER_IMPACT)).abs() < 1e-12);
+    // 0.02 m: impact at 0.064 s, 0.4 s later is still before the case's 0.5 s.
+    let low =
+        mps_lab::app::case_with_drop(&case, &drop_request(45.0, 0.02), "test").expect("valid drop");
+    assert_eq!(
+        low.case.end_time, 0.5,
+        "a short drop keeps the case's end time"
+    );
+}

@@ -159,7 +159,11 @@ fn reset_frame_budget(mut spent: ResMut<FrameSpent>) {
     spent.0 = Duration::ZERO;
 }
 
-/// A case with the panel's wedge in it, validated.
+/// Simulated time a drop runs past the keel's impact at least, s.
+pub const AFTER_IMPACT: f64 = 0.4;
+
+/// A case with the panel's wedge in it, validated; its end time covers the
+/// fall and [`AFTER_IMPACT`] seconds after it.
 pub fn case_with_drop(
     case: &CaseFile,
     drop: &DropRequest,
@@ -187,6 +191,16 @@ pub fn case_with_drop(
         let face = 0.5 * w.breadth / w.deadrise_deg.to_radians().cos();
         w.probe_distances.retain(|d| *d <= face);
     }
+    // Run long enough to see the impact: the fall takes sqrt(2h/g) from rest
+    // (h/V at constant speed); keep AFTER_IMPACT seconds after it.
+    let g = case.fluid.gravity;
+    let height = drop.drop_height.max(0.0);
+    let fall = match drop.motion {
+        MotionType::FreeFall if g > 0.0 => (2.0 * height / g).sqrt(),
+        MotionType::ConstantVelocity if drop.velocity > 0.0 => height / drop.velocity,
+        _ => 0.0,
+    };
+    new_case.case.end_time = new_case.case.end_time.max(fall + AFTER_IMPACT);
     new_case.validate(source).map_err(|e| e.to_string())?;
     Ok(new_case)
 }
