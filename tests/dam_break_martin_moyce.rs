@@ -77,7 +77,7 @@ fn report(errors: &[(f64, f64, f64)]) -> f64 {
 
 /// The requirement: within 15% at every tabulated T from 1.0 to 3.0.
 ///
-/// KNOWN FAILURE, kept visible (`cargo test --release -- --ignored`): the
+/// KNOWN FAILURE, kept visible (`cargo test --release --test dam_break_martin_moyce -- --ignored`): the
 /// front leads the data by 20% at T = 1.19 falling to 14.6% at T = 1.83
 /// (8.7% at T = 2.98), the same at a/l0 = 40 as at 20, and with every
 /// solver setting tried (Laplacian radius 3.1, collision distance 0.85,
