@@ -48,15 +48,6 @@ impl NeighbourList {
     pub fn is_empty(&self) -> bool {
         self.len() == 0
     }
-
-    /// Mean neighbour count.
-    pub fn mean_count(&self) -> f64 {
-        if self.is_empty() {
-            0.0
-        } else {
-            self.indices.len() as f64 / self.len() as f64
-        }
-    }
 }
 
 /// A uniform grid of square cells of side `cell_size` over a fixed domain;

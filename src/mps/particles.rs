@@ -104,9 +104,4 @@ impl Particles {
     pub fn count(&self, kind: ParticleKind) -> usize {
         self.kind.iter().filter(|k| **k == kind).count()
     }
-
-    /// Is particle `i` on the free surface in the last pressure solve.
-    pub fn is_free_surface(&self, i: usize) -> bool {
-        self.condition[i] == PressureCondition::FreeSurface
-    }
 }

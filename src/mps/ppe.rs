@@ -28,11 +28,6 @@ impl SparseSymmetric {
         self.diagonal.len()
     }
 
-    /// Number of stored entries.
-    pub fn stored(&self) -> usize {
-        self.values.len()
-    }
-
     /// `y = A x`, rows in parallel.
     pub fn multiply(&self, x: &[f64], y: &mut [f64]) {
         y.par_iter_mut().enumerate().for_each(|(row, yr)| {
@@ -98,6 +93,8 @@ pub struct Iccg {
     product: Vec<f64>,
     /// `Û⁻¹ D̃^½ p` inside the product.
     scratch: Vec<f64>,
+    /// Transformed right-hand side `b̂`.
+    rhs: Vec<f64>,
 }
 
 fn dot(a: &[f64], b: &[f64]) -> f64 {
@@ -328,7 +325,9 @@ impl Iccg {
                     }
                 });
         }
-        let mut b_hat = vec![0.0; n];
+        let mut b_hat = std::mem::take(&mut self.rhs);
+        b_hat.clear();
+        b_hat.resize(n, 0.0);
         self.forward_scaled(a, b, &mut b_hat);
         let b_hat_norm = dot(&b_hat, &b_hat).sqrt();
         self.direction.copy_from_slice(&self.transformed);
@@ -389,6 +388,7 @@ impl Iccg {
             // The transformed residual understated the true one: aim lower.
             target *= (0.5 * limits.tolerance / relative).min(0.5);
         };
+        self.rhs = b_hat;
         SolveReport {
             iterations,
             relative_residual,

@@ -213,7 +213,6 @@ pub struct Simulation {
     unknown_of: Vec<u32>,
     iccg: Iccg,
     scratch_vectors: Vec<DVec2>,
-    minimum_pressure: Vec<f64>,
     time: f64,
     steps: u64,
     pool: Arc<rayon::ThreadPool>,
@@ -264,7 +263,6 @@ impl Simulation {
             unknown_of: vec![NOT_UNKNOWN; n],
             iccg: Iccg::default(),
             scratch_vectors: vec![DVec2::ZERO; n],
-            minimum_pressure: vec![0.0; n],
             time: 0.0,
             steps: 0,
             pool: Arc::new(pool),
@@ -327,13 +325,8 @@ impl Simulation {
         self.settings.surface_threshold = surface_threshold;
     }
 
-    /// The time step the next step will use: `min(max_dt, C l0 / u_max)`, s,
-    /// with `u_max` over fluid particles and the body.
-    pub fn next_dt(&self) -> f64 {
-        self.dt_for_speed(self.max_speed())
-    }
-
-    /// `min(max_dt, C l0 / speed)`, s, for a largest speed in m/s.
+    /// The time step for a largest speed (m/s): `min(max_dt, C l0 / speed)`, s,
+    /// with the speed over fluid particles and the body.
     fn dt_for_speed(&self, speed: f64) -> f64 {
         if speed > 0.0 {
             self.settings
@@ -827,20 +820,6 @@ impl Simulation {
         let p = &self.particles;
         let list = &self.neighbours;
         let counts = |j: usize| p.kind[j].in_pressure_equation();
-        // P̂_i: the minimum pressure over particle i and its neighbours in the equation.
-        self.minimum_pressure
-            .par_iter_mut()
-            .enumerate()
-            .for_each(|(i, m)| {
-                let xi = p.position[i];
-                *m = list
-                    .of(i)
-                    .iter()
-                    .map(|&j| j as usize)
-                    .filter(|&j| counts(j) && (p.position[j] - xi).length_squared() < r2)
-                    .fold(p.pressure[i], |m, j| m.min(p.pressure[j]));
-            });
-        let minimum = &self.minimum_pressure;
         self.scratch_vectors
             .par_iter_mut()
             .enumerate()
@@ -849,15 +828,16 @@ impl Simulation {
                 if p.kind[i] != ParticleKind::Fluid {
                     return;
                 }
-                let grad = gradient_with_reference(
-                    i,
-                    minimum[i],
-                    &p.position,
-                    &p.pressure,
-                    list,
-                    &c,
-                    counts,
-                );
+                // P̂_i: the minimum pressure over i and its neighbours in the equation.
+                let xi = p.position[i];
+                let minimum = list
+                    .of(i)
+                    .iter()
+                    .map(|&j| j as usize)
+                    .filter(|&j| counts(j) && (p.position[j] - xi).length_squared() < r2)
+                    .fold(p.pressure[i], |m, j| m.min(p.pressure[j]));
+                let grad =
+                    gradient_with_reference(i, minimum, &p.position, &p.pressure, list, &c, counts);
                 *du = -grad * factor;
             });
         let du = &self.scratch_vectors;
