@@ -32,11 +32,7 @@ impl SparseSymmetric {
     pub fn multiply(&self, x: &[f64], y: &mut [f64]) {
         y.par_iter_mut().enumerate().for_each(|(row, yr)| {
             let range = self.row_offsets[row]..self.row_offsets[row + 1];
-            *yr = self.columns[range.clone()]
-                .iter()
-                .zip(&self.values[range])
-                .map(|(&c, &v)| v * x[c as usize])
-                .sum();
+            *yr = row_dot(&self.values[range.clone()], &self.columns[range], x, 0);
         });
     }
 }
@@ -74,6 +70,8 @@ pub struct SolveReport {
 pub struct Iccg {
     /// DIC pivots `d̃_i`.
     pivot: Vec<f64>,
+    /// `1 / d̃_i`.
+    inverse_pivot: Vec<f64>,
     /// `√d̃_i`.
     sqrt_pivot: Vec<f64>,
     /// `a_ii - 2 d̃_i`, the diagonal left over in Eisenstat's splitting.
@@ -104,6 +102,26 @@ fn dot(a: &[f64], b: &[f64]) -> f64 {
         .map(|(x, y)| x.iter().zip(y).map(|(p, q)| p * q).sum::<f64>())
         .collect();
     partial.iter().sum()
+}
+
+/// `Σ_k values[k] · x[columns[k] - shift]` with four interleaved partial
+/// sums, so the additions do not form one serial dependency chain (the
+/// triangular sweeps are otherwise bound by that chain's latency). The
+/// order of the additions is fixed, so the result is deterministic.
+#[inline(always)]
+fn row_dot(values: &[f64], columns: &[u32], x: &[f64], shift: usize) -> f64 {
+    let mut acc = [0.0f64; 4];
+    let mut vc = values.chunks_exact(4);
+    let mut cc = columns.chunks_exact(4);
+    for (v, c) in (&mut vc).zip(&mut cc) {
+        for l in 0..4 {
+            acc[l] += v[l] * x[c[l] as usize - shift];
+        }
+    }
+    for (v, c) in vc.remainder().iter().zip(cc.remainder()) {
+        acc[0] += v * x[*c as usize - shift];
+    }
+    (acc[0] + acc[1]) + (acc[2] + acc[3])
 }
 
 /// Splits `v` at the block starts into one mutable slice per block.
@@ -179,6 +197,9 @@ impl Iccg {
                 cross
             })
             .collect();
+        self.inverse_pivot.clear();
+        self.inverse_pivot
+            .extend(self.pivot.iter().map(|d| 1.0 / d));
         self.sqrt_pivot.clear();
         self.sqrt_pivot.extend(self.pivot.iter().map(|d| d.sqrt()));
         self.diagonal_excess.clear();
@@ -205,11 +226,9 @@ impl Iccg {
             .for_each(|(b, ob)| {
                 let first = starts[b];
                 for i in first..starts[b + 1] {
-                    let mut s = v[i];
-                    for k in lower_in_block(a, i, first) {
-                        s -= a.values[k] * ob[a.columns[k] as usize - first];
-                    }
-                    ob[i - first] = s / self.pivot[i];
+                    let r = lower_in_block(a, i, first);
+                    let s = v[i] - row_dot(&a.values[r.clone()], &a.columns[r], ob, first);
+                    ob[i - first] = s * self.inverse_pivot[i];
                 }
                 for (local, o) in ob.iter_mut().enumerate() {
                     *o *= self.sqrt_pivot[first + local];
@@ -226,11 +245,10 @@ impl Iccg {
             .for_each(|(b, ob)| {
                 let (first, end) = (starts[b], starts[b + 1]);
                 for i in (first..end).rev() {
-                    let mut s = self.sqrt_pivot[i] * v[i];
-                    for k in upper_in_block(a, i, end) {
-                        s -= a.values[k] * ob[a.columns[k] as usize - first];
-                    }
-                    ob[i - first] = s / self.pivot[i];
+                    let r = upper_in_block(a, i, end);
+                    let s = self.sqrt_pivot[i] * v[i]
+                        - row_dot(&a.values[r.clone()], &a.columns[r], ob, first);
+                    ob[i - first] = s * self.inverse_pivot[i];
                 }
             });
     }
@@ -257,10 +275,9 @@ impl Iccg {
                     {
                         s += value * t[col as usize];
                     }
-                    for k in lower_in_block(a, i, first) {
-                        s -= a.values[k] * ob[a.columns[k] as usize - first];
-                    }
-                    ob[i - first] = s / self.pivot[i];
+                    let r = lower_in_block(a, i, first);
+                    s -= row_dot(&a.values[r.clone()], &a.columns[r], ob, first);
+                    ob[i - first] = s * self.inverse_pivot[i];
                 }
                 let mut partial = 0.0;
                 for (local, o) in ob.iter_mut().enumerate() {

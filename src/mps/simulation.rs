@@ -621,7 +621,7 @@ impl Simulation {
                 };
             });
         let n = p.len();
-        let radius = self.constants.laplacian.radius;
+        let radius2 = self.constants.laplacian.radius * self.constants.laplacian.radius;
         let mut reached: Vec<bool> = p
             .condition
             .iter()
@@ -636,7 +636,7 @@ impl Simulation {
                 let j = j as usize;
                 if !reached[j]
                     && p.condition[j] == PressureCondition::Interior
-                    && (p.position[j] - xi).length() < radius
+                    && (p.position[j] - xi).length_squared() < radius2
                 {
                     reached[j] = true;
                     stack.push(j as u32);
@@ -688,22 +688,24 @@ impl Simulation {
             .filter(|&i| unknown_of[i as usize] != NOT_UNKNOWN)
             .collect();
 
-        // Entries per row: its unknown neighbours inside r_e plus the diagonal.
+        // Entries per row: its unknown neighbours at `0 < r < r_e` plus the
+        // diagonal. The fill applies exactly this test (no square root), and
+        // keeps an entry whose weight rounds to 0 at `r` within an ulp of
+        // `r_e`: a row counted longer than it is filled would leave column-0
+        // entries behind (out of bounds in the sweeps).
+        let radius2 = lap.radius * lap.radius;
+        let in_reach = |r2: f64| r2 > 0.0 && r2 < radius2;
         let counts: Vec<usize> = row_particles
             .par_iter()
             .map(|&i| {
                 let i = i as usize;
                 let xi = p.position[i];
-                // Exactly the fill's test, `weight(r) > 0`: `r² < r_e²` is
-                // not, since `r_e / r - 1` rounds to 0 for `r` within an ulp
-                // of `r_e`, and a row counted longer than it is filled leaves
-                // column-0 entries behind (out-of-bounds in the sweeps).
                 1 + list
                     .of(i)
                     .iter()
                     .filter(|&&j| {
                         unknown_of[j as usize] != NOT_UNKNOWN
-                            && weight((p.position[j as usize] - xi).length(), lap.radius) > 0.0
+                            && in_reach((p.position[j as usize] - xi).length_squared())
                     })
                     .count()
             })
@@ -752,11 +754,11 @@ impl Simulation {
                     if !p.kind[ju].in_pressure_equation() {
                         continue;
                     }
-                    let w = weight((p.position[ju] - xi).length(), lap.radius);
-                    if w <= 0.0 {
+                    let r2 = (p.position[ju] - xi).length_squared();
+                    if !in_reach(r2) {
                         continue;
                     }
-                    let a = coefficient * w;
+                    let a = coefficient * weight(r2.sqrt(), lap.radius);
                     diag += a;
                     let col = unknown_of[ju];
                     if col != NOT_UNKNOWN {
