@@ -66,6 +66,13 @@ fn out_of_range_values_name_key_and_range() {
     assert!(e.contains("fluid.density") && e.contains("0 <"), "{e}");
     let e = error_of(BASE, &["fluid_block.0.x_max=2.0"]);
     assert!(e.contains("fluid_block[0].x_max"), "{e}");
+    let e = error_of(BASE, &["solver.gradient_correction_min_fill=1.2"]);
+    assert!(
+        e.contains("solver.gradient_correction_min_fill") && e.contains("≤ 1"),
+        "{e}"
+    );
+    let e = error_of(BASE, &["solver.gradient_correction=1"]);
+    assert!(e.contains("solver.gradient_correction"), "{e}");
 }
 
 #[test]

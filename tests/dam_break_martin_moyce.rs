@@ -78,16 +78,25 @@ fn report(errors: &[(f64, f64, f64)]) -> f64 {
 /// The requirement: within 15% at every tabulated T from 1.0 to 3.0.
 ///
 /// KNOWN FAILURE, kept visible (`cargo test --release --test dam_break_martin_moyce -- --ignored`): the
-/// front leads the data by 20% at T = 1.19 falling to 14.6% at T = 1.83
-/// (8.7% at T = 2.98), the same at a/l0 = 40 as at 20, and with every
-/// solver setting tried (Laplacian radius 3.1, collision distance 0.85,
-/// β 0.95, Courant 0.1, source relaxation 0.5). The lead
-/// builds up between T = 0.4 and 1.2 while the late slope dZ/dT (1.41)
-/// matches the experiment's (1.34): the signature of the gate-lifting delay
-/// of the experiment that VALIDATION.md names, which an instantly released
-/// column does not have. Public MPS codes lead by 8-16% here.
+/// front leads the data by 20.6% at T = 1.19 falling to 15.7% at T = 1.83
+/// (11.6% at T = 2.98). With the paper's plain gradient
+/// (`solver.gradient_correction = false`) it is 19.7% falling to 14.6%
+/// (8.7% at 2.98); the correction applied also near the free surface
+/// (min fill 0.5) leads by 22.6%. The lead is the same at a/l0 = 10..40 and
+/// with every solver setting tried (Laplacian radius 3.1, number-density
+/// radius 2.5 or 3.1, collision distance 0.8, restitution 0, β 0.95,
+/// Courant 0.02..0.1, source relaxation 0.5, viscosity 1e-6, an
+/// MPS-Basic-style neighbour-distribution surface test): 17-21% at
+/// T = 1.19. A constant Δt (no 1 ms first steps while the water is still)
+/// gives 17-19%, a column first settled behind a wall 15-19%. The lead
+/// builds up between T = 0.4 (Z matches) and 1.2 while the late slope
+/// matches the experiment's: the signature of the gate-lifting delay of the
+/// experiment that VALIDATION.md names, which an instantly released column
+/// does not have; the more accurate gradient, better on every exact
+/// reference (hydrostatics, Archimedes, Wagner), runs further ahead.
+/// Public MPS codes lead by 8-16% here.
 #[test]
-#[ignore = "known failure: the front leads Martin & Moyce by 15.5-20% for T < 1.83 (see doc comment)"]
+#[ignore = "known failure: the front leads Martin & Moyce by 15.7-20.6% for T <= 1.83 (see doc comment)"]
 fn surge_front_within_15_percent_for_every_t_from_1_to_3() {
     let errors = front_errors();
     report(&errors);

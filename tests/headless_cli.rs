@@ -34,7 +34,7 @@ fn writes_probes_csv_and_summary_json() {
     let rows: Vec<Vec<f64>> = lines
         .map(|l| l.split(',').map(|v| v.parse().expect("number")).collect())
         .collect();
-    assert_eq!(rows.len(), 101, "t = 0 plus one row per 0.5 ms step");
+    assert_eq!(rows.len(), 51, "t = 0 plus one row per 1 ms step");
     assert!((rows.last().expect("rows")[0] - 0.05).abs() < 1e-9);
 
     let summary: serde_json::Value = serde_json::from_str(
@@ -42,7 +42,7 @@ fn writes_probes_csv_and_summary_json() {
     )
     .expect("valid JSON");
     assert_eq!(summary["status"], "completed");
-    assert_eq!(summary["steps"], 100);
+    assert_eq!(summary["steps"], 50);
     assert_eq!(summary["particles"]["fluid"], 1200);
     assert!(
         summary["ppe"]["mean_iterations"]

@@ -1,7 +1,7 @@
 //! Still water settles to hydrostatic pressure (VALIDATION.md §1).
 //!
 //! `cases/hydrostatic.toml`: water H = 0.3 m deep in a 0.4 m tank, l0 = 0.01 m
-//! (30 particle layers), Δt ≤ 0.5 ms, run 1.5 s. Checks: the bottom-centre pressure
+//! (30 particle layers), Δt ≤ 1 ms, run 1.5 s. Checks: the bottom-centre pressure
 //! averaged over the last 0.2 s is within 3% of ρ g H; the RMS deviation of
 //! the particle pressures from ρ g (H - y) over the interior fluid, relative
 //! to ρ g H, stays below a bound; no particle leaves the tank.
@@ -64,11 +64,11 @@ fn hydrostatic_tank_settles_to_rho_g_h() {
         error * 100.0
     );
     // A classic MPS pressure field is noisy, and the more so the smaller Δt
-    // (the source term scales as ρ/Δt²): measured here 30% at Δt = 0.5 ms
-    // (13% at 1 ms, where the mean is 2.8% high instead). The bound is that
-    // with margin, so a regression in the pressure solve shows.
+    // (the source term scales as ρ/Δt²): measured here 10.6% at Δt = 1 ms
+    // (35% at 0.5 ms). The bound is that with margin, so a regression in the
+    // pressure solve shows.
     assert!(
-        rms < 0.40,
+        rms < 0.20,
         "RMS pressure noise {:.1}% of rho g H",
         rms * 100.0
     );

@@ -34,14 +34,14 @@ const TOLERANCE: f64 = 0.05;
 /// Largest level rise over the nominal level accepted, as a share of the depth.
 const LEVEL_RISE: f64 = 0.03;
 
-/// Measured 0.954 of ρ g A against the open water's level: inside the 5 %
-/// band, but with half a percent to spare. Before wall and wedge-surface
-/// particles got their own free-surface threshold (0.90 instead of 0.97),
-/// 2.3 % of the submerged surface particles carried P = 0 and the ratio
+/// Measured 0.997 of ρ g A against the open water's level (0.954 with the
+/// paper's plain gradient, `solver.gradient_correction = false`, half a
+/// percent inside the band). Before wall and wedge-surface particles got
+/// their own free-surface threshold (0.90 instead of 0.97), 2.3 % of the
+/// submerged surface particles carried P = 0 and the plain-gradient ratio
 /// read 0.937-0.960 from build to build (round-off through the sloshing
-/// moves the last digit). The rest of the deficit: the wetted face reads a
-/// level about 1 mm below the open water's. The force formula alone is
-/// checked by the unit test `hydrostatic_pressure_integrates_to_the_displaced_weight`.
+/// moves the last digit). The force formula alone is checked by the unit
+/// test `hydrostatic_pressure_integrates_to_the_displaced_weight`.
 #[test]
 fn fixed_wedge_carries_the_weight_of_the_displaced_water() {
     let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("cases/wedge45_archimedes.toml");

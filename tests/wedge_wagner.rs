@@ -184,7 +184,7 @@ fn wedge30_entry_follows_wagner_at_5mm() {
 }
 
 #[test]
-#[ignore = "about 7 minutes on 2 cores; run with --ignored"]
+#[ignore = "2 to 7 minutes on 2 cores; run with --ignored"]
 fn wedge30_entry_follows_wagner_at_2_5mm() {
     check(0.0025);
 }

@@ -15,6 +15,7 @@ use egui_plot::{Legend, Line, Plot, PlotPoints};
 use super::render::{COLOUR_BAR_HEIGHT, ColourField, ColourSettings, SceneView, viridis};
 use super::{DropRequest, SceneRebuilt, SimClock, SimCommand, SimRun, SimStatus};
 use crate::case::{CaseFile, MotionType};
+use crate::mps::LiveSettings;
 use crate::run::Run;
 
 /// Most points drawn per plotted line.
@@ -32,12 +33,9 @@ pub const PRESETS: [(&str, f64); 3] = [
 pub struct PanelState {
     /// The wedge to drop next.
     pub drop: DropRequest,
-    /// Courant number (live).
-    pub courant: f64,
-    /// Pressure-solve tolerance (live).
-    pub ppe_tolerance: f64,
-    /// Free-surface threshold β (live).
-    pub surface_threshold: f64,
+    /// Courant number, pressure-solve tolerance, free-surface threshold β
+    /// and gradient correction (applied at once).
+    pub live: LiveSettings,
     /// Spacing, m (applies on reset).
     pub l0: f64,
     /// Number-density radius, in l0 (applies on reset).
@@ -69,9 +67,7 @@ impl PanelState {
                 motion: MotionType::FreeFall,
                 velocity: 1.0,
             },
-            courant: 0.0,
-            ppe_tolerance: 0.0,
-            surface_threshold: 0.0,
+            live: run.sim().live_settings(),
             l0: 0.0,
             radius_number_density: 0.0,
             radius_laplacian: 0.0,
@@ -99,10 +95,7 @@ impl PanelState {
             };
         }
         if live {
-            let s = run.sim().settings();
-            self.courant = s.courant;
-            self.ppe_tolerance = s.ppe_tolerance;
-            self.surface_threshold = s.surface_threshold;
+            self.live = run.sim().live_settings();
         }
         self.l0 = case.solver.l0;
         self.radius_number_density = case.solver.radius_number_density;
@@ -112,9 +105,10 @@ impl PanelState {
     /// The running case with the live settings folded in (what "Save case" writes).
     fn case_with_live(&self, run: &Run) -> CaseFile {
         let mut case = run.case().clone();
-        case.solver.courant = self.courant;
-        case.solver.ppe_tolerance = self.ppe_tolerance;
-        case.solver.surface_threshold = self.surface_threshold;
+        case.solver.courant = self.live.courant;
+        case.solver.ppe_tolerance = self.live.ppe_tolerance;
+        case.solver.surface_threshold = self.live.surface_threshold;
+        case.solver.gradient_correction = self.live.gradient_correction;
         case
     }
 }
@@ -169,11 +163,7 @@ fn after_rebuild(
     }
     let keep = std::mem::take(&mut state.keep_live);
     if keep {
-        run.0.sim_mut().set_live_settings(
-            state.courant,
-            state.ppe_tolerance,
-            state.surface_threshold,
-        );
+        run.0.sim_mut().set_live_settings(state.live);
     }
     state.sync(&run.0, !keep);
     if state.vtk_enabled
@@ -368,12 +358,13 @@ fn solver_section(ui: &mut egui::Ui, p: &mut PanelParams, state: &mut PanelState
         .default_open(false)
         .show(ui, |ui| {
             let mut changed = false;
+            let live = &mut state.live;
             changed |= ui
-                .add(egui::Slider::new(&mut state.courant, 0.01..=1.0).text("Courant"))
+                .add(egui::Slider::new(&mut live.courant, 0.01..=1.0).text("Courant"))
                 .changed();
             changed |= ui
                 .add(
-                    egui::Slider::new(&mut state.ppe_tolerance, 1e-10..=1e-2)
+                    egui::Slider::new(&mut live.ppe_tolerance, 1e-10..=1e-2)
                         .logarithmic(true)
                         .custom_formatter(|v, _| format!("{v:.1e}"))
                         .text("PPE tolerance"),
@@ -381,16 +372,19 @@ fn solver_section(ui: &mut egui::Ui, p: &mut PanelParams, state: &mut PanelState
                 .changed();
             changed |= ui
                 .add(
-                    egui::Slider::new(&mut state.surface_threshold, 0.5..=0.999)
+                    egui::Slider::new(&mut live.surface_threshold, 0.5..=0.999)
                         .text("β surface threshold"),
                 )
                 .changed();
+            changed |= ui
+                .checkbox(&mut live.gradient_correction, "Corrected pressure gradient")
+                .on_hover_text(
+                    "Corrective matrix on the stabilised gradient of interior particles \
+                     (off: the paper's plain form)",
+                )
+                .changed();
             if changed {
-                p.run.0.sim_mut().set_live_settings(
-                    state.courant,
-                    state.ppe_tolerance,
-                    state.surface_threshold,
-                );
+                p.run.0.sim_mut().set_live_settings(*live);
             }
             ui.label("Applied at once.");
             ui.separator();

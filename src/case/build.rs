@@ -217,6 +217,8 @@ pub fn build_scene(case: &CaseFile, file: &str) -> Result<Scene, CaseError> {
         compressibility: s.compressibility,
         source_relaxation: s.source_relaxation,
         clamp_negative_pressure: s.clamp_negative_pressure,
+        gradient_correction: s.gradient_correction,
+        gradient_correction_min_fill: s.gradient_correction_min_fill,
         threads: s.threads,
     };
     let fluid = FluidProperties {

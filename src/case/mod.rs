@@ -174,6 +174,10 @@ pub struct SolverSection {
     pub source_relaxation: f64,
     /// Clamp negative pressures to zero.
     pub clamp_negative_pressure: bool,
+    /// Corrective-matrix pressure gradient for interior particles.
+    pub gradient_correction: bool,
+    /// Neighbourhood fill from which the gradient correction applies.
+    pub gradient_correction_min_fill: f64,
     /// Solver threads, 0 for all cores.
     pub threads: usize,
 }
@@ -198,6 +202,8 @@ impl Default for SolverSection {
             compressibility: s.compressibility,
             source_relaxation: s.source_relaxation,
             clamp_negative_pressure: s.clamp_negative_pressure,
+            gradient_correction: s.gradient_correction,
+            gradient_correction_min_fill: s.gradient_correction_min_fill,
             threads: s.threads,
         }
     }
@@ -461,6 +467,12 @@ impl CaseFile {
             s.collision_distance,
             Bound::AtLeast(0.0),
             Bound::Below(1.0),
+        )?;
+        v.range(
+            "solver.gradient_correction_min_fill",
+            s.gradient_correction_min_fill,
+            Bound::Above(0.0),
+            Bound::AtMost(1.0),
         )?;
         v.range(
             "solver.restitution",

@@ -17,5 +17,6 @@ pub use kernel::{KernelConstants, LatticeConstants, weight};
 pub use neighbours::{Aabb, CellGrid, NeighbourList};
 pub use particles::{ParticleKind, Particles, PressureCondition};
 pub use simulation::{
-    FluidProperties, PhaseTimes, SimError, Simulation, SimulationSetup, SolverSettings, StepStats,
+    FluidProperties, LiveSettings, PhaseTimes, SimError, Simulation, SimulationSetup,
+    SolverSettings, StepStats,
 };

@@ -80,6 +80,62 @@ pub fn gradient_with_reference(
     sum * (DIMENSION / constants.n0)
 }
 
+/// Eq. 8 with reference `P̂_i` and a first-order corrective matrix
+/// (Randles & Libersky 1996; Khayyer & Gotoh 2011 for MPS):
+/// `<∇φ>_i = C_i (1/n0) Σ_{j≠i} (φ_j - P̂_i)/|r_ij|² · r_ij · w(|r_ij|)` with
+/// `C_i = [(1/n0) Σ_j w(|r_ij|) r_ij ⊗ r_ij / |r_ij|²]⁻¹`, which is `d I` on
+/// the initial lattice (so there it equals [`gradient_with_reference`]) and
+/// makes the gradient of a linear field exact for any arrangement of a full
+/// neighbourhood. Where the neighbourhood is truncated (near a free surface)
+/// `C_i` amplifies the stabilising repulsion, so it is used only where
+/// `det(C_i⁻¹) ≥ min_fill · det` of the lattice's (`1/d²`); elsewhere the
+/// result is the plain stabilised form. Returns the gradient and whether it
+/// was corrected.
+#[allow(clippy::too_many_arguments)]
+pub fn corrected_gradient_with_reference(
+    i: usize,
+    reference: f64,
+    positions: &[DVec2],
+    values: &[f64],
+    neighbours: &NeighbourList,
+    constants: &LatticeConstants,
+    counts: impl Fn(usize) -> bool,
+    min_fill: f64,
+) -> (DVec2, bool) {
+    let p = positions[i];
+    let mut sum = DVec2::ZERO;
+    let (mut xx, mut xy, mut yy) = (0.0, 0.0, 0.0);
+    for &j in neighbours.of(i) {
+        let j = j as usize;
+        if !counts(j) {
+            continue;
+        }
+        let r_ij = positions[j] - p;
+        let r2 = r_ij.length_squared();
+        let w = weight(r2.sqrt(), constants.radius);
+        if w > 0.0 {
+            let f = w / r2;
+            sum += r_ij * ((values[j] - reference) * f);
+            xx += f * r_ij.x * r_ij.x;
+            xy += f * r_ij.x * r_ij.y;
+            yy += f * r_ij.y * r_ij.y;
+        }
+    }
+    let inv_n0 = 1.0 / constants.n0;
+    let (xx, xy, yy) = (xx * inv_n0, xy * inv_n0, yy * inv_n0);
+    let det = xx * yy - xy * xy;
+    let lattice_det = 1.0 / (DIMENSION * DIMENSION);
+    if det >= min_fill * lattice_det {
+        let b = sum * inv_n0;
+        (
+            DVec2::new(yy * b.x - xy * b.y, xx * b.y - xy * b.x) / det,
+            true,
+        )
+    } else {
+        (sum * (DIMENSION * inv_n0), false)
+    }
+}
+
 /// Laplacian model `<∇²φ>_i = (2d/(λ n0)) Σ_{j≠i} (φ_j - φ_i) w(|r_ij|)`
 /// (Eq. 10, bracket as intended) for one particle, over neighbours where `counts(j)`.
 pub fn laplacian_at(
@@ -177,6 +233,80 @@ mod tests {
                 (g - slope).length() < 1e-9 * slope.length(),
                 "{g} vs {slope}"
             );
+        }
+    }
+
+    #[test]
+    fn corrected_gradient_is_exact_on_a_disordered_lattice() {
+        let l0 = 0.01;
+        // Lattice points displaced by up to ±0.2 l0 (a fixed pseudo-random pattern).
+        let positions: Vec<DVec2> = lattice(l0, 30, 30)
+            .iter()
+            .enumerate()
+            .map(|(k, p)| {
+                let a = ((k * 7919) % 1000) as f64 / 1000.0 - 0.5;
+                let b = ((k * 104_729) % 1000) as f64 / 1000.0 - 0.5;
+                *p + DVec2::new(a, b) * (0.4 * l0)
+            })
+            .collect();
+        let c = LatticeConstants::for_lattice(l0, 2.1 * l0);
+        let list = neighbours_of(&positions, c.radius);
+        let slope = DVec2::new(3.0, -7.5);
+        let values: Vec<f64> = positions.iter().map(|p| 2.0 + slope.dot(*p)).collect();
+        let (mut plain_worst, mut corrected_worst) = (0.0f64, 0.0f64);
+        for i in interior(&positions, 4.0 * l0, 0.26) {
+            let plain = gradient_at(i, &positions, &values, &list, &c, |_| true);
+            let (g, corrected) = corrected_gradient_with_reference(
+                i,
+                values[i],
+                &positions,
+                &values,
+                &list,
+                &c,
+                |_| true,
+                0.5,
+            );
+            assert!(corrected, "particle {i}: full neighbourhood not corrected");
+            plain_worst = plain_worst.max((plain - slope).length() / slope.length());
+            corrected_worst = corrected_worst.max((g - slope).length() / slope.length());
+        }
+        assert!(corrected_worst < 1e-9, "corrected: {corrected_worst}");
+        // The plain form is off by several percent on such an arrangement.
+        assert!(plain_worst > 0.02, "plain: {plain_worst}");
+    }
+
+    #[test]
+    fn corrected_gradient_equals_the_plain_form_on_the_lattice_and_at_a_surface() {
+        let l0 = 0.01;
+        let positions = lattice(l0, 30, 30);
+        let c = LatticeConstants::for_lattice(l0, 2.1 * l0);
+        let list = neighbours_of(&positions, c.radius);
+        let values: Vec<f64> = positions.iter().map(|p| (40.0 * p.x).sin() + p.y).collect();
+        for i in 0..positions.len() {
+            let reference = values[i] - 0.3;
+            let plain =
+                gradient_with_reference(i, reference, &positions, &values, &list, &c, |_| true);
+            let (g, corrected) = corrected_gradient_with_reference(
+                i,
+                reference,
+                &positions,
+                &values,
+                &list,
+                &c,
+                |_| true,
+                0.9,
+            );
+            // A full neighbourhood is corrected by C = d I exactly; a
+            // particle on the lattice's edge (half its neighbourhood
+            // missing) is left to the plain form.
+            let cell = (positions[i] / l0).round();
+            let (low, high) = (cell.min_element(), cell.max_element());
+            let full = low >= 2.0 && high <= 27.0;
+            let edge = low == 0.0 || high == 29.0;
+            if full || edge {
+                assert_eq!(corrected, full, "particle at {}", positions[i]);
+                assert!((g - plain).length() <= 1e-9 * plain.length().max(1.0));
+            }
         }
     }
 

@@ -9,7 +9,10 @@ use rayon::prelude::*;
 use super::body::{BodyMotion, RigidBody};
 use super::kernel::{KernelConstants, weight};
 use super::neighbours::{Aabb, CellGrid, NeighbourList};
-use super::operators::{DIMENSION, gradient_with_reference, number_density, vector_laplacian_at};
+use super::operators::{
+    DIMENSION, corrected_gradient_with_reference, gradient_with_reference, number_density,
+    vector_laplacian_at,
+};
 use super::particles::{ParticleKind, Particles, PressureCondition};
 use super::ppe::{Iccg, SolveReport, SolverLimits, SparseSymmetric};
 
@@ -62,6 +65,14 @@ pub struct SolverSettings {
     pub source_relaxation: f64,
     /// Clamp negative pressures to zero after the solve.
     pub clamp_negative_pressure: bool,
+    /// Pressure gradient with the first-order corrective matrix
+    /// ([`corrected_gradient_with_reference`]) for interior fluid particles
+    /// whose neighbourhood is nearly full; false: the paper's plain
+    /// stabilised form everywhere.
+    pub gradient_correction: bool,
+    /// Fill (determinant of the neighbourhood matrix over the lattice's) from
+    /// which the correction applies; below it the plain form is kept.
+    pub gradient_correction_min_fill: f64,
     /// Solver threads (0: as many as the machine has).
     pub threads: usize,
 }
@@ -84,9 +95,24 @@ impl Default for SolverSettings {
             compressibility: 0.45e-9,
             source_relaxation: 0.2,
             clamp_negative_pressure: true,
+            gradient_correction: true,
+            gradient_correction_min_fill: 0.9,
             threads: 0,
         }
     }
+}
+
+/// The part of [`SolverSettings`] that may change between two steps.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct LiveSettings {
+    /// Courant number.
+    pub courant: f64,
+    /// Relative residual at which the pressure solve has converged.
+    pub ppe_tolerance: f64,
+    /// Fluid free-surface threshold β.
+    pub surface_threshold: f64,
+    /// Corrective-matrix pressure gradient on or off.
+    pub gradient_correction: bool,
 }
 
 /// Everything a simulation starts from.
@@ -317,12 +343,22 @@ impl Simulation {
         &self.neighbours
     }
 
-    /// Changes the settings that can change between two steps without a
-    /// reset: Courant number, pressure tolerance and free-surface threshold.
-    pub fn set_live_settings(&mut self, courant: f64, ppe_tolerance: f64, surface_threshold: f64) {
-        self.settings.courant = courant;
-        self.settings.ppe_tolerance = ppe_tolerance;
-        self.settings.surface_threshold = surface_threshold;
+    /// The settings that can change between two steps without a reset.
+    pub fn live_settings(&self) -> LiveSettings {
+        LiveSettings {
+            courant: self.settings.courant,
+            ppe_tolerance: self.settings.ppe_tolerance,
+            surface_threshold: self.settings.surface_threshold,
+            gradient_correction: self.settings.gradient_correction,
+        }
+    }
+
+    /// Changes the settings that can change between two steps without a reset.
+    pub fn set_live_settings(&mut self, live: LiveSettings) {
+        self.settings.courant = live.courant;
+        self.settings.ppe_tolerance = live.ppe_tolerance;
+        self.settings.surface_threshold = live.surface_threshold;
+        self.settings.gradient_correction = live.gradient_correction;
     }
 
     /// The time step for a largest speed (m/s): `min(max_dt, C l0 / speed)`, s,
@@ -814,8 +850,13 @@ impl Simulation {
 
     /// `u^{n+1} = u* - (Δt/ρ) <∇P>`, `r^{n+1} = r* + Δt (u^{n+1} - u*)`, with
     /// Koshizuka's stabilised gradient (`P_j - P̂_i`, `P̂_i` the minimum over
-    /// the particle and its neighbours in the pressure equation).
+    /// the particle and its neighbours in the pressure equation), corrected
+    /// for interior particles when the settings say so.
     fn correct(&mut self, dt: f64) {
+        let correction = self
+            .settings
+            .gradient_correction
+            .then_some(self.settings.gradient_correction_min_fill);
         let factor = dt / self.fluid.density;
         let c = self.constants.number_density;
         let r2 = c.radius * c.radius;
@@ -838,8 +879,30 @@ impl Simulation {
                     .map(|&j| j as usize)
                     .filter(|&j| counts(j) && (p.position[j] - xi).length_squared() < r2)
                     .fold(p.pressure[i], |m, j| m.min(p.pressure[j]));
-                let grad =
-                    gradient_with_reference(i, minimum, &p.position, &p.pressure, list, &c, counts);
+                let grad = match correction {
+                    Some(min_fill) if p.condition[i] == PressureCondition::Interior => {
+                        corrected_gradient_with_reference(
+                            i,
+                            minimum,
+                            &p.position,
+                            &p.pressure,
+                            list,
+                            &c,
+                            counts,
+                            min_fill,
+                        )
+                        .0
+                    }
+                    _ => gradient_with_reference(
+                        i,
+                        minimum,
+                        &p.position,
+                        &p.pressure,
+                        list,
+                        &c,
+                        counts,
+                    ),
+                };
                 *du = -grad * factor;
             });
         let du = &self.scratch_vectors;
