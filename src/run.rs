@@ -182,6 +182,7 @@ pub struct Run {
     vtk_interval: f64,
     next_vtk_time: f64,
     vtk_files: usize,
+    next_vtk_index: usize,
     ppe_iterations: u64,
     ppe: PpeSummary,
     stepping_time: Duration,
@@ -240,6 +241,7 @@ impl Run {
             vtk_interval,
             next_vtk_time: 0.0,
             vtk_files: 0,
+            next_vtk_index: 0,
             ppe_iterations: 0,
             ppe: PpeSummary::default(),
             stepping_time: Duration::ZERO,
@@ -267,7 +269,8 @@ impl Run {
     }
 
     /// Writes VTK particle snapshots into `dir` every `interval` s of
-    /// simulated time (0: the case's `output.vtk_interval`), starting now.
+    /// simulated time (0: the case's `output.vtk_interval`), starting now,
+    /// numbered from where this run's numbering stands (0 for a new run).
     pub fn write_vtk_to(&mut self, dir: &Path, interval: f64) -> Result<(), RunError> {
         std::fs::create_dir_all(dir).map_err(|source| RunError::Output {
             path: dir.to_path_buf(),
@@ -279,6 +282,14 @@ impl Run {
         self.vtk_dir = Some(dir.to_path_buf());
         self.next_vtk_time = self.sim.time();
         self.maybe_write_vtk()
+    }
+
+    /// As [`Self::write_vtk_to`], numbered after the highest snapshot already
+    /// in `dir`, so that an earlier run's series in the same folder (the
+    /// sandbox's, before a reset or a drop) is kept, not overwritten.
+    pub fn append_vtk_to(&mut self, dir: &Path, interval: f64) -> Result<(), RunError> {
+        self.next_vtk_index = self.next_vtk_index.max(vtk::next_free_index(dir));
+        self.write_vtk_to(dir, interval)
     }
 
     /// Stops writing VTK snapshots.
@@ -415,12 +426,13 @@ impl Run {
         if self.vtk_interval <= 0.0 || self.sim.time() + 1e-12 < self.next_vtk_time {
             return Ok(());
         }
-        let path = dir.join(format!("particles_{:05}.vtk", self.vtk_files));
+        let path = dir.join(vtk::snapshot_name(self.next_vtk_index));
         vtk::write_particles(&path, &self.sim).map_err(|source| RunError::Output {
             path: path.clone(),
             source,
         })?;
         self.vtk_files += 1;
+        self.next_vtk_index += 1;
         self.next_vtk_time += self.vtk_interval;
         Ok(())
     }

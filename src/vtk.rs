@@ -9,6 +9,30 @@ use crate::mps::Simulation;
 
 /// Writes every particle's position (m), velocity (m/s), pressure (Pa),
 /// number density and kind code (see `ParticleKind::code`) to `path`.
+/// The file name of snapshot number `index`: `particles_00042.vtk`.
+pub fn snapshot_name(index: usize) -> String {
+    format!("particles_{index:05}.vtk")
+}
+
+/// One past the highest snapshot number among the `particles_N.vtk` files in
+/// `dir`; 0 when there are none (or `dir` cannot be read).
+pub fn next_free_index(dir: &Path) -> usize {
+    let Ok(entries) = std::fs::read_dir(dir) else {
+        return 0;
+    };
+    entries
+        .filter_map(|e| {
+            let name = e.ok()?.file_name();
+            let digits = name
+                .to_str()?
+                .strip_prefix("particles_")?
+                .strip_suffix(".vtk")?;
+            digits.parse::<usize>().ok().map(|n| n + 1)
+        })
+        .max()
+        .unwrap_or(0)
+}
+
 pub fn write_particles(path: &Path, sim: &Simulation) -> std::io::Result<()> {
     let p = sim.particles();
     let n = p.len();

@@ -168,7 +168,7 @@ fn after_rebuild(
     state.sync(&run.0, !keep);
     if state.vtk_enabled
         && let Some(dir) = state.vtk_dir.clone()
-        && let Err(e) = run.0.write_vtk_to(&dir, state.vtk_interval)
+        && let Err(e) = run.0.append_vtk_to(&dir, state.vtk_interval)
     {
         state.vtk_enabled = false;
         state.message = Some((format!("VTK snapshots stopped: {e}"), true));
@@ -632,7 +632,7 @@ fn start_vtk(run: &mut Run, state: &mut PanelState) {
         state.message = Some(("VTK snapshots need a folder".into(), true));
         return;
     };
-    match run.write_vtk_to(&dir, state.vtk_interval) {
+    match run.append_vtk_to(&dir, state.vtk_interval) {
         Ok(()) => state.message = Some((format!("VTK snapshots to {}", dir.display()), false)),
         Err(e) => {
             state.vtk_enabled = false;
