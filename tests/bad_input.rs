@@ -1,6 +1,8 @@
 //! Bad input gets a clear error naming the key (or file) and what is allowed.
 
-use std::process::Command;
+mod common;
+
+use common::mps_lab;
 
 use mps_lab::case::CaseFile;
 
@@ -96,13 +98,6 @@ fn bad_override_is_explained() {
         e.contains("--set solver.courant") && e.contains("key=value"),
         "{e}"
     );
-}
-
-fn mps_lab(args: &[&str]) -> std::process::Output {
-    Command::new(env!("CARGO_BIN_EXE_mps-lab"))
-        .args(args)
-        .output()
-        .expect("binary runs")
 }
 
 #[test]

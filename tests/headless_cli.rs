@@ -1,13 +1,8 @@
 //! The headless runner: files written, streamed rows kept on failure, exit codes.
 
-use std::process::Command;
+mod common;
 
-fn mps_lab(args: &[&str]) -> std::process::Output {
-    Command::new(env!("CARGO_BIN_EXE_mps-lab"))
-        .args(args)
-        .output()
-        .expect("binary runs")
-}
+use common::mps_lab;
 
 #[test]
 fn writes_probes_csv_and_summary_json() {
