@@ -124,8 +124,10 @@ pub struct WedgeSummary {
 /// Particle counts by kind.
 #[derive(Clone, Debug, Serialize, PartialEq)]
 pub struct ParticleCounts {
-    /// Fluid particles.
+    /// Fluid particles (at the end).
     pub fluid: usize,
+    /// Fluid particles deleted for leaving the domain (`solver.remove_escaped_fluid`).
+    pub fluid_removed: usize,
     /// Wall particles.
     pub wall: usize,
     /// Dummy wall particles.
@@ -450,6 +452,7 @@ impl Run {
             threads: self.sim.threads(),
             particles: ParticleCounts {
                 fluid: p.count(ParticleKind::Fluid),
+                fluid_removed: self.sim.removed_fluid(),
                 wall: p.count(ParticleKind::Wall),
                 dummy_wall: p.count(ParticleKind::DummyWall),
                 body: p.count(ParticleKind::BodySurface) + p.count(ParticleKind::BodyInterior),

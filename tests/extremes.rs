@@ -3,6 +3,7 @@
 //! impact), at a coarse l0 = 0.02 m, through the impact.
 
 use mps_lab::case::CaseFile;
+use mps_lab::mps::ParticleKind;
 use mps_lab::run::Run;
 
 fn drop(deadrise: f64, height: f64, until: f64) -> Run {
@@ -61,8 +62,9 @@ fn steep_85_degree_wedge_enters_cleanly() {
 fn two_metre_drop_hits_at_6_3_m_per_s_and_stays_finite() {
     // Free fall from 2 m: sqrt(2 g h) = 6.26 m/s; run 0.1 s past impact.
     // The slam throws spray over the paper tank's 0.8 m walls (a particle
-    // crossed the left wall top at 0.95 m, 0.06 s after impact, and left the
-    // domain): the walls are raised to 1.6 m, out of the spray's reach in 0.1 s.
+    // crossed the left wall top at 0.95 m, 0.06 s after impact); here the walls
+    // are raised to 1.6 m, out of the spray's reach in 0.1 s, so that all of
+    // the water stays in the computation (the next test keeps the 0.8 m tank).
     let run = drop_in(30.0, 2.0, 0.74, &["tank.height=1.6"]);
     let v = impact_speed(&run);
     assert!(
@@ -71,4 +73,62 @@ fn two_metre_drop_hits_at_6_3_m_per_s_and_stays_finite() {
     );
     let p = run.sim().particles();
     assert!(p.pressure.iter().all(|x| x.is_finite()));
+}
+
+#[test]
+fn two_metre_drop_in_the_paper_tank_removes_its_spray_and_runs_on() {
+    // The default case deletes fluid thrown out of the domain: the 2 m drop
+    // into the paper's 0.8 m tank runs 0.4 s past impact (as the panel's Drop
+    // does) and counts what it lost.
+    let case = CaseFile::load(
+        "cases/wedge45_drop.toml".as_ref(),
+        &["solver.l0=0.02".to_string()],
+    )
+    .expect("case loads");
+    let fluid_at_start = Run::new(case, "extremes")
+        .expect("scene builds")
+        .sim()
+        .particles()
+        .count(ParticleKind::Fluid);
+    let run = drop(45.0, 2.0, 1.05);
+    let removed = run.sim().removed_fluid();
+    assert!(removed > 0, "no spray left the domain");
+    assert!(
+        removed < fluid_at_start / 20,
+        "{removed} of {fluid_at_start} fluid particles lost"
+    );
+    let summary = run.summary("completed");
+    assert_eq!(summary.particles.fluid_removed, removed);
+    assert_eq!(summary.particles.fluid + removed, fluid_at_start);
+    // The body's particles moved down with the deletions: still on its hull.
+    let sim = run.sim();
+    let body = sim.body().expect("wedge");
+    for (k, i) in body.particle_range().enumerate() {
+        assert!(sim.particles().kind[i].is_body());
+        let expected = body.keel + body.shape.offsets[k];
+        assert!((sim.particles().position[i] - expected).length() < 1e-9);
+    }
+}
+
+#[test]
+fn without_removal_spray_leaving_the_domain_fails_the_run() {
+    let set: Vec<String> = [
+        "solver.l0=0.02",
+        "wedge.drop_height=2.0",
+        "case.end_time=1.05",
+        "solver.remove_escaped_fluid=false",
+    ]
+    .iter()
+    .map(|s| s.to_string())
+    .collect();
+    let case = CaseFile::load("cases/wedge45_drop.toml".as_ref(), &set).expect("case loads");
+    let mut run = Run::new(case, "extremes").expect("scene builds");
+    let error = loop {
+        match run.step() {
+            Ok(_) if run.finished() => panic!("the spray never left the domain"),
+            Ok(_) => {}
+            Err(e) => break e.to_string(),
+        }
+    };
+    assert!(error.contains("left the domain"), "{error}");
 }

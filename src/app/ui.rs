@@ -109,6 +109,7 @@ impl PanelState {
         case.solver.ppe_tolerance = self.live.ppe_tolerance;
         case.solver.surface_threshold = self.live.surface_threshold;
         case.solver.gradient_correction = self.live.gradient_correction;
+        case.solver.remove_escaped_fluid = self.live.remove_escaped_fluid;
         case
     }
 }
@@ -383,6 +384,16 @@ fn solver_section(ui: &mut egui::Ui, p: &mut PanelParams, state: &mut PanelState
                      (off: the paper's plain form)",
                 )
                 .changed();
+            changed |= ui
+                .checkbox(
+                    &mut live.remove_escaped_fluid,
+                    "Remove fluid leaving the tank",
+                )
+                .on_hover_text(
+                    "Spray thrown out of the domain is deleted and counted \
+                     (off: the run stops with an error)",
+                )
+                .changed();
             if changed {
                 p.run.0.sim_mut().set_live_settings(*live);
             }
@@ -457,6 +468,12 @@ fn status_section(ui: &mut egui::Ui, p: &PanelParams, state: &PanelState) {
         sim.steps(),
         sim.particles().len()
     ));
+    if sim.removed_fluid() > 0 {
+        ui.label(format!(
+            "{} fluid particles left the tank (removed)",
+            sim.removed_fluid()
+        ));
+    }
     let rtf = format!(
         "{:.0} steps/s   real-time factor {:.3}",
         s.steps_per_second, s.real_time_factor

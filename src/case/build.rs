@@ -219,6 +219,7 @@ pub fn build_scene(case: &CaseFile, file: &str) -> Result<Scene, CaseError> {
         clamp_negative_pressure: s.clamp_negative_pressure,
         gradient_correction: s.gradient_correction,
         gradient_correction_min_fill: s.gradient_correction_min_fill,
+        remove_escaped_fluid: s.remove_escaped_fluid,
         threads: s.threads,
     };
     let fluid = FluidProperties {

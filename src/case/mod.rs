@@ -178,6 +178,8 @@ pub struct SolverSection {
     pub gradient_correction: bool,
     /// Neighbourhood fill from which the gradient correction applies.
     pub gradient_correction_min_fill: f64,
+    /// Delete fluid particles that leave the domain instead of failing.
+    pub remove_escaped_fluid: bool,
     /// Solver threads, 0 for all cores.
     pub threads: usize,
 }
@@ -204,6 +206,7 @@ impl Default for SolverSection {
             clamp_negative_pressure: s.clamp_negative_pressure,
             gradient_correction: s.gradient_correction,
             gradient_correction_min_fill: s.gradient_correction_min_fill,
+            remove_escaped_fluid: s.remove_escaped_fluid,
             threads: s.threads,
         }
     }

@@ -62,7 +62,9 @@ pub enum PressureCondition {
 }
 
 /// All particles of a scene, struct-of-arrays. Index `i` is the same particle
-/// in every array for the whole run: particles are never deleted or reordered.
+/// in every array. Particles are never reordered; the only deletion is of
+/// fluid particles that leave a domain whose settings remove them
+/// ([`Self::remove`]), which shifts the indices after them down.
 #[derive(Clone, Debug, Default)]
 pub struct Particles {
     /// Particle kind.
@@ -100,8 +102,59 @@ impl Particles {
         self.kind.is_empty()
     }
 
+    /// Deletes the particles at `indices` (ascending, no repeats) from every
+    /// array, keeping the order of the others.
+    pub fn remove(&mut self, indices: &[usize]) {
+        if indices.is_empty() {
+            return;
+        }
+        debug_assert!(indices.windows(2).all(|w| w[0] < w[1]));
+        let mut keep = vec![true; self.len()];
+        for &i in indices {
+            keep[i] = false;
+        }
+        fn retain<T>(v: &mut Vec<T>, keep: &[bool]) {
+            let mut k = keep.iter();
+            v.retain(|_| *k.next().unwrap_or(&true));
+        }
+        retain(&mut self.kind, &keep);
+        retain(&mut self.position, &keep);
+        retain(&mut self.velocity, &keep);
+        retain(&mut self.pressure, &keep);
+        retain(&mut self.number_density, &keep);
+        retain(&mut self.condition, &keep);
+    }
+
     /// Number of particles of one kind.
     pub fn count(&self, kind: ParticleKind) -> usize {
         self.kind.iter().filter(|k| **k == kind).count()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn remove_keeps_the_others_in_order() {
+        let mut p = Particles::default();
+        for k in 0..6 {
+            let kind = if k < 4 {
+                ParticleKind::Fluid
+            } else {
+                ParticleKind::Wall
+            };
+            p.push(kind, DVec2::new(k as f64, 0.0));
+            p.pressure[k] = k as f64 * 10.0;
+        }
+        p.remove(&[1, 3]);
+        assert_eq!(p.len(), 4);
+        let xs: Vec<f64> = p.position.iter().map(|x| x.x).collect();
+        assert_eq!(xs, [0.0, 2.0, 4.0, 5.0]);
+        assert_eq!(p.pressure, [0.0, 20.0, 40.0, 50.0]);
+        assert_eq!(p.count(ParticleKind::Fluid), 2);
+        assert_eq!(p.velocity.len(), 4);
+        assert_eq!(p.condition.len(), 4);
+        assert_eq!(p.number_density.len(), 4);
     }
 }

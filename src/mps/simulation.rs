@@ -65,6 +65,10 @@ pub struct SolverSettings {
     pub source_relaxation: f64,
     /// Clamp negative pressures to zero after the solve.
     pub clamp_negative_pressure: bool,
+    /// Fluid particles that leave the domain are deleted and counted
+    /// ([`Simulation::removed_fluid`]) instead of failing the run; solid
+    /// particles leaving it still fail.
+    pub remove_escaped_fluid: bool,
     /// Pressure gradient with the first-order corrective matrix
     /// ([`corrected_gradient_with_reference`]) for interior fluid particles
     /// whose neighbourhood is nearly full; false: the paper's plain
@@ -97,6 +101,7 @@ impl Default for SolverSettings {
             clamp_negative_pressure: true,
             gradient_correction: true,
             gradient_correction_min_fill: 0.9,
+            remove_escaped_fluid: false,
             threads: 0,
         }
     }
@@ -113,6 +118,8 @@ pub struct LiveSettings {
     pub surface_threshold: f64,
     /// Corrective-matrix pressure gradient on or off.
     pub gradient_correction: bool,
+    /// Delete fluid particles that leave the domain instead of failing.
+    pub remove_escaped_fluid: bool,
 }
 
 /// Everything a simulation starts from.
@@ -241,6 +248,7 @@ pub struct Simulation {
     scratch_vectors: Vec<DVec2>,
     time: f64,
     steps: u64,
+    removed_fluid: usize,
     pool: Arc<rayon::ThreadPool>,
 }
 
@@ -291,6 +299,7 @@ impl Simulation {
             scratch_vectors: vec![DVec2::ZERO; n],
             time: 0.0,
             steps: 0,
+            removed_fluid: 0,
             pool: Arc::new(pool),
         };
         sim.place_body(0.0);
@@ -350,6 +359,7 @@ impl Simulation {
             ppe_tolerance: self.settings.ppe_tolerance,
             surface_threshold: self.settings.surface_threshold,
             gradient_correction: self.settings.gradient_correction,
+            remove_escaped_fluid: self.settings.remove_escaped_fluid,
         }
     }
 
@@ -359,6 +369,7 @@ impl Simulation {
         self.settings.ppe_tolerance = live.ppe_tolerance;
         self.settings.surface_threshold = live.surface_threshold;
         self.settings.gradient_correction = live.gradient_correction;
+        self.settings.remove_escaped_fluid = live.remove_escaped_fluid;
     }
 
     /// The time step for a largest speed (m/s): `min(max_dt, C l0 / speed)`, s,
@@ -400,7 +411,11 @@ impl Simulation {
         }
     }
 
-    fn check_particles(&self) -> Result<(), SimError> {
+    /// Fails on a non-finite position or velocity, and on a particle outside
+    /// the domain unless it is fluid and the settings remove escaped fluid:
+    /// then those are deleted (the body's range moves down with them).
+    fn check_particles(&mut self) -> Result<(), SimError> {
+        let mut escaped = Vec::new();
         let p = &self.particles;
         for i in 0..p.len() {
             let x = p.position[i];
@@ -419,6 +434,10 @@ impl Simulation {
                 });
             }
             if !self.domain.contains(x) {
+                if self.settings.remove_escaped_fluid && p.kind[i] == ParticleKind::Fluid {
+                    escaped.push(i);
+                    continue;
+                }
                 return Err(SimError::LeftDomain {
                     index: i,
                     kind: p.kind[i],
@@ -428,7 +447,22 @@ impl Simulation {
                 });
             }
         }
+        if !escaped.is_empty() {
+            self.particles.remove(&escaped);
+            let n = self.particles.len();
+            self.scratch_vectors.truncate(n);
+            if let Some(body) = &mut self.body {
+                body.first_particle -= escaped.partition_point(|&i| i < body.first_particle);
+            }
+            self.removed_fluid += escaped.len();
+        }
         Ok(())
+    }
+
+    /// Fluid particles deleted so far for leaving the domain
+    /// ([`SolverSettings::remove_escaped_fluid`]).
+    pub fn removed_fluid(&self) -> usize {
+        self.removed_fluid
     }
 
     fn rebuild_neighbours(&mut self) {
