@@ -33,8 +33,8 @@ pub const PRESETS: [(&str, f64); 3] = [
 pub struct PanelState {
     /// The wedge to drop next.
     pub drop: DropRequest,
-    /// Courant number, pressure-solve tolerance, free-surface threshold β
-    /// and gradient correction (applied at once).
+    /// Courant number, pressure-solve tolerance, free-surface threshold β,
+    /// gradient correction and fluid removal (applied at once).
     pub live: LiveSettings,
     /// Spacing, m (applies on reset).
     pub l0: f64,
