@@ -186,44 +186,41 @@ impl CellGrid {
         list: &mut NeighbourList,
     ) {
         debug_assert!(radius <= self.cell_size * (1.0 + 1e-12));
+        // One distance pass: each chunk of rows fills its own buffer, and the
+        // buffers are joined in order (the result is independent of the
+        // thread count).
+        const ROWS_PER_CHUNK: usize = 256;
         let n = positions.len();
-        let counts: Vec<usize> = (0..n)
+        let chunks: Vec<(Vec<usize>, Vec<u32>)> = (0..n.div_ceil(ROWS_PER_CHUNK))
             .into_par_iter()
-            .map(|i| {
-                let mut c = 0;
-                if wanted(i) {
-                    self.for_each_near(positions, i, radius, |_| c += 1);
+            .map(|c| {
+                let rows = c * ROWS_PER_CHUNK..((c + 1) * ROWS_PER_CHUNK).min(n);
+                let mut counts = Vec::with_capacity(rows.len());
+                let mut indices = Vec::with_capacity(rows.len() * 64);
+                for i in rows {
+                    let before = indices.len();
+                    if wanted(i) {
+                        self.for_each_near(positions, i, radius, |j| indices.push(j));
+                    }
+                    counts.push(indices.len() - before);
                 }
-                c
+                (counts, indices)
             })
             .collect();
         list.offsets.clear();
         list.offsets.reserve(n + 1);
         list.offsets.push(0);
-        let mut total = 0;
-        for c in &counts {
-            total += c;
-            list.offsets.push(total);
-        }
         list.indices.clear();
-        list.indices.resize(total, 0);
-        let mut rows: Vec<&mut [u32]> = Vec::with_capacity(n);
-        let mut rest = list.indices.as_mut_slice();
-        for c in &counts {
-            let (head, tail) = rest.split_at_mut(*c);
-            rows.push(head);
-            rest = tail;
-        }
-        rows.into_par_iter().enumerate().for_each(|(i, row)| {
-            if row.is_empty() {
-                return;
+        list.indices
+            .reserve(chunks.iter().map(|(_, idx)| idx.len()).sum());
+        let mut total = 0;
+        for (counts, indices) in &chunks {
+            for c in counts {
+                total += c;
+                list.offsets.push(total);
             }
-            let mut k = 0;
-            self.for_each_near(positions, i, radius, |j| {
-                row[k] = j;
-                k += 1;
-            });
-        });
+            list.indices.extend_from_slice(indices);
+        }
     }
 }
 

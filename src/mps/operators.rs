@@ -24,11 +24,21 @@ pub fn number_density(
 ) {
     out.par_iter_mut().enumerate().for_each(|(i, n)| {
         *n = if wanted(i) {
+            // The list may be built at a larger radius: the square test
+            // skips the square root of the neighbours beyond this one.
             let p = positions[i];
+            let radius2 = radius * radius;
             neighbours
                 .of(i)
                 .iter()
-                .map(|&j| weight((positions[j as usize] - p).length(), radius))
+                .map(|&j| {
+                    let r2 = (positions[j as usize] - p).length_squared();
+                    if r2 < radius2 {
+                        weight(r2.sqrt(), radius)
+                    } else {
+                        0.0
+                    }
+                })
                 .sum()
         } else {
             0.0
@@ -64,6 +74,7 @@ pub fn gradient_with_reference(
     counts: impl Fn(usize) -> bool,
 ) -> DVec2 {
     let p = positions[i];
+    let radius2 = constants.radius * constants.radius;
     let mut sum = DVec2::ZERO;
     for &j in neighbours.of(i) {
         let j = j as usize;
@@ -72,6 +83,9 @@ pub fn gradient_with_reference(
         }
         let r_ij = positions[j] - p;
         let r2 = r_ij.length_squared();
+        if r2 >= radius2 {
+            continue;
+        }
         let w = weight(r2.sqrt(), constants.radius);
         if w > 0.0 {
             sum += r_ij * ((values[j] - reference) * w / r2);
@@ -103,6 +117,7 @@ pub fn corrected_gradient_with_reference(
     min_fill: f64,
 ) -> (DVec2, bool) {
     let p = positions[i];
+    let radius2 = constants.radius * constants.radius;
     let mut sum = DVec2::ZERO;
     let (mut xx, mut xy, mut yy) = (0.0, 0.0, 0.0);
     for &j in neighbours.of(i) {
@@ -112,6 +127,9 @@ pub fn corrected_gradient_with_reference(
         }
         let r_ij = positions[j] - p;
         let r2 = r_ij.length_squared();
+        if r2 >= radius2 {
+            continue;
+        }
         let w = weight(r2.sqrt(), constants.radius);
         if w > 0.0 {
             let f = w / r2;
