@@ -64,7 +64,7 @@ fn hydrostatic_tank_settles_to_rho_g_h() {
         error * 100.0
     );
     // A classic MPS pressure field is noisy, and the more so the smaller Δt
-    // (the source term scales as ρ/Δt²): measured here 10.6% at Δt = 1 ms
+    // (the source term scales as ρ/Δt²): measured here 9-11% at Δt = 1 ms
     // (35% at 0.5 ms). The bound is that with margin, so a regression in the
     // pressure solve shows.
     assert!(

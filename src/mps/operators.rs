@@ -63,7 +63,7 @@ pub fn gradient_at(
 
 /// Eq. 8 with `φ_i` replaced by `reference` (Koshizuka's stabilised form
 /// passes the neighbourhood minimum `P̂_i`, so that pressure forces stay
-/// repulsive).
+/// repulsive). The plain form of [`corrected_gradient_with_reference`].
 pub fn gradient_with_reference(
     i: usize,
     reference: f64,
@@ -73,25 +73,17 @@ pub fn gradient_with_reference(
     constants: &LatticeConstants,
     counts: impl Fn(usize) -> bool,
 ) -> DVec2 {
-    let p = positions[i];
-    let radius2 = constants.radius * constants.radius;
-    let mut sum = DVec2::ZERO;
-    for &j in neighbours.of(i) {
-        let j = j as usize;
-        if !counts(j) {
-            continue;
-        }
-        let r_ij = positions[j] - p;
-        let r2 = r_ij.length_squared();
-        if r2 >= radius2 {
-            continue;
-        }
-        let w = weight(r2.sqrt(), constants.radius);
-        if w > 0.0 {
-            sum += r_ij * ((values[j] - reference) * w / r2);
-        }
-    }
-    sum * (DIMENSION / constants.n0)
+    corrected_gradient_with_reference(
+        i,
+        reference,
+        positions,
+        values,
+        neighbours,
+        constants,
+        counts,
+        f64::INFINITY,
+    )
+    .0
 }
 
 /// Eq. 8 with reference `P̂_i` and a first-order corrective matrix
@@ -132,8 +124,8 @@ pub fn corrected_gradient_with_reference(
         }
         let w = weight(r2.sqrt(), constants.radius);
         if w > 0.0 {
+            sum += r_ij * ((values[j] - reference) * w / r2);
             let f = w / r2;
-            sum += r_ij * ((values[j] - reference) * f);
             xx += f * r_ij.x * r_ij.x;
             xy += f * r_ij.x * r_ij.y;
             yy += f * r_ij.y * r_ij.y;
@@ -150,7 +142,7 @@ pub fn corrected_gradient_with_reference(
             true,
         )
     } else {
-        (sum * (DIMENSION * inv_n0), false)
+        (sum * (DIMENSION / constants.n0), false)
     }
 }
 
