@@ -10,8 +10,7 @@ use super::body::{BodyMotion, RigidBody};
 use super::kernel::{KernelConstants, weight};
 use super::neighbours::{Aabb, CellGrid, NeighbourList};
 use super::operators::{
-    DIMENSION, corrected_gradient_with_reference, gradient_with_reference, number_density,
-    vector_laplacian_at,
+    DIMENSION, corrected_gradient_with_reference, number_density, vector_laplacian_at,
 };
 use super::particles::{ParticleKind, Particles, PressureCondition};
 use super::ppe::{Iccg, SolveReport, SolverLimits, SparseSymmetric};
@@ -913,30 +912,21 @@ impl Simulation {
                     .map(|&j| j as usize)
                     .filter(|&j| counts(j) && (p.position[j] - xi).length_squared() < r2)
                     .fold(p.pressure[i], |m, j| m.min(p.pressure[j]));
-                let grad = match correction {
-                    Some(min_fill) if p.condition[i] == PressureCondition::Interior => {
-                        corrected_gradient_with_reference(
-                            i,
-                            minimum,
-                            &p.position,
-                            &p.pressure,
-                            list,
-                            &c,
-                            counts,
-                            min_fill,
-                        )
-                        .0
-                    }
-                    _ => gradient_with_reference(
-                        i,
-                        minimum,
-                        &p.position,
-                        &p.pressure,
-                        list,
-                        &c,
-                        counts,
-                    ),
+                // The plain stabilised form where no correction applies.
+                let min_fill = match correction {
+                    Some(fill) if p.condition[i] == PressureCondition::Interior => fill,
+                    _ => f64::INFINITY,
                 };
+                let (grad, _) = corrected_gradient_with_reference(
+                    i,
+                    minimum,
+                    &p.position,
+                    &p.pressure,
+                    list,
+                    &c,
+                    counts,
+                    min_fill,
+                );
                 *du = -grad * factor;
             });
         let du = &self.scratch_vectors;
