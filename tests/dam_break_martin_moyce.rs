@@ -5,6 +5,8 @@
 //! front Z = x/a is read from `probes.csv` and interpolated at each tabulated
 //! T = t sqrt(2g/a) from 1.0 to 3.0, with no time shift or fitted offset.
 
+mod common;
+
 use mps_lab::app::headless::{HeadlessOptions, run_headless};
 use mps_lab::case::CaseFile;
 
@@ -25,7 +27,11 @@ const MARTIN_MOYCE: [(f64, f64); 11] = [
 
 /// Relative error of Z at each tabulated T.
 fn front_errors() -> Vec<(f64, f64, f64)> {
-    let case = CaseFile::load("cases/dam_break.toml".as_ref(), &[]).expect("case loads");
+    let case = CaseFile::load(
+        "cases/dam_break.toml".as_ref(),
+        &[common::TWO_THREADS.to_string()],
+    )
+    .expect("case loads");
     let a = case.fluid_blocks[0].x_max;
     let g = case.fluid.gravity;
     let out = tempfile::tempdir().expect("temp dir");

@@ -2,6 +2,8 @@
 //! (5°) and steepest (85°) wedges, and the highest drop (2 m, 6.3 m/s at
 //! impact), at a coarse l0 = 0.02 m, through the impact.
 
+mod common;
+
 use mps_lab::case::CaseFile;
 use mps_lab::mps::ParticleKind;
 use mps_lab::run::Run;
@@ -17,6 +19,7 @@ fn drop_in(deadrise: f64, height: f64, until: f64, extra: &[&str]) -> Run {
         format!("wedge.drop_height={height}"),
         format!("case.end_time={until}"),
         "wedge.probe_distances=[0.02]".to_string(),
+        common::TWO_THREADS.to_string(),
     ];
     set.extend(extra.iter().map(|s| s.to_string()));
     let case = CaseFile::load("cases/wedge45_drop.toml".as_ref(), &set).expect("case loads");
@@ -117,6 +120,7 @@ fn without_removal_spray_leaving_the_domain_fails_the_run() {
         "wedge.drop_height=2.0",
         "case.end_time=1.05",
         "solver.remove_escaped_fluid=false",
+        common::TWO_THREADS,
     ]
     .iter()
     .map(|s| s.to_string())

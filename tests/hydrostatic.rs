@@ -6,13 +6,19 @@
 //! the particle pressures from ρ g (H - y) over the interior fluid, relative
 //! to ρ g H, stays below a bound; no particle leaves the tank.
 
+mod common;
+
 use mps_lab::case::CaseFile;
 use mps_lab::mps::{ParticleKind, PressureCondition};
 use mps_lab::run::Run;
 
 #[test]
 fn hydrostatic_tank_settles_to_rho_g_h() {
-    let case = CaseFile::load("cases/hydrostatic.toml".as_ref(), &[]).expect("case loads");
+    let case = CaseFile::load(
+        "cases/hydrostatic.toml".as_ref(),
+        &[common::TWO_THREADS.to_string()],
+    )
+    .expect("case loads");
     let rho = case.fluid.density;
     let g = case.fluid.gravity;
     let depth = case.fluid_blocks[0].y_max;

@@ -21,6 +21,8 @@
 //! noticed. Against the nominal 0.3 m the force reads about 10 % high
 //! (`A ∝ d²`); all three ratios are printed.
 
+mod common;
+
 use std::path::Path;
 
 use mps_lab::case::CaseFile;
@@ -45,7 +47,8 @@ const LEVEL_RISE: f64 = 0.03;
 #[test]
 fn fixed_wedge_carries_the_weight_of_the_displaced_water() {
     let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("cases/wedge45_archimedes.toml");
-    let case = CaseFile::load(&path, &[]).expect("the case file is valid");
+    let case =
+        CaseFile::load(&path, &[common::TWO_THREADS.to_string()]).expect("the case file is valid");
     let rho = case.fluid.density;
     let g = case.fluid.gravity;
     let end_time = case.case.end_time;

@@ -10,6 +10,8 @@
 //!   pressures P1..P5 with their times, and the impact and least velocities
 //!   (the least downward speed is negative: the wedge heaves back up).
 
+mod common;
+
 use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
 
@@ -47,7 +49,8 @@ fn drop_run() -> &'static DropRun {
     static RUN: OnceLock<DropRun> = OnceLock::new();
     RUN.get_or_init(|| {
         let path = case_path();
-        let case = CaseFile::load(&path, &[]).expect("the case file is valid");
+        let case = CaseFile::load(&path, &[common::TWO_THREADS.to_string()])
+            .expect("the case file is valid");
         let out = tempfile::tempdir().expect("a temporary folder");
         run_headless(HeadlessOptions {
             case: case.clone(),

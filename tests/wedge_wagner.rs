@@ -24,6 +24,8 @@
 //! runs `l0 = 2.5 mm` (about 7 min): `cargo test --release --test
 //! wedge_wagner -- --ignored --nocapture`.
 
+mod common;
+
 use std::f64::consts::{FRAC_PI_2, PI};
 use std::path::Path;
 
@@ -50,7 +52,7 @@ struct Coefficients {
 
 fn measure(l0: f64) -> Coefficients {
     let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("cases/wedge30_constant_velocity.toml");
-    let overrides = [format!("solver.l0={l0}")];
+    let overrides = [format!("solver.l0={l0}"), common::TWO_THREADS.to_string()];
     let case = CaseFile::load(&path, &overrides).expect("the case file is valid");
     let rho = case.fluid.density;
     let mut run = Run::new(case, "wedge30_constant_velocity.toml").expect("the scene builds");
