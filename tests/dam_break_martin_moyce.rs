@@ -94,7 +94,7 @@ fn report(errors: &[(f64, f64, f64)]) -> f64 {
 /// Courant 0.02..0.1, source relaxation 0.5, viscosity 1e-6, an
 /// MPS-Basic-style neighbour-distribution surface test): 17-21% at
 /// T = 1.19. A constant Δt (no 1 ms first steps while the water is still)
-/// gives 17-19%, a column first settled behind a wall 15-19%. The lead
+/// gives 17-19%, a column first held behind a wall for 0.3-1 s 13-19% (it never came to rest). The lead
 /// builds up between T = 0.4 (Z matches) and 1.2 while the late slope
 /// matches the experiment's: the signature of the gate-lifting delay of the
 /// experiment that VALIDATION.md names, which an instantly released column
