@@ -85,22 +85,17 @@ fn report(errors: &[(f64, f64, f64)]) -> f64 {
 ///
 /// KNOWN FAILURE, kept visible (`cargo test --release --test dam_break_martin_moyce -- --ignored`): the
 /// front leads the data by 20.6% at T = 1.19 falling to 15.7% at T = 1.83
-/// (11.6% at T = 2.98). With the paper's plain gradient
-/// (`solver.gradient_correction = false`) it is 19.7% falling to 14.6%
-/// (8.7% at 2.98); the correction applied also near the free surface
-/// (min fill 0.5) leads by 22.6%. The lead is the same at a/l0 = 10..40 and
-/// with every solver setting tried (Laplacian radius 3.1, number-density
-/// radius 2.5 or 3.1, collision distance 0.8, restitution 0, β 0.95,
-/// Courant 0.02..0.1, source relaxation 0.5, viscosity 1e-6, an
-/// MPS-Basic-style neighbour-distribution surface test): 17-21% at
-/// T = 1.19. A constant Δt (no 1 ms first steps while the water is still)
-/// gives 17-19%, a column first held behind a wall for 0.3-1 s 13-19% (it never came to rest). The lead
-/// builds up between T = 0.4 (Z matches) and 1.2 while the late slope
-/// matches the experiment's: the signature of the gate-lifting delay of the
-/// experiment that VALIDATION.md names, which an instantly released column
-/// does not have; the more accurate gradient, better on every exact
-/// reference (hydrostatics, Archimedes, Wagner), runs further ahead.
-/// Public MPS codes lead by 8-16% here.
+/// (11.6% at T = 2.98); with the paper's plain gradient
+/// (`solver.gradient_correction = false`) 19.7% falling to 14.6% (8.7% at
+/// 2.98). The public code MPS-Basic, run on this same column at a/l0 = 20,
+/// leads by 18.3-19.9% at T = 1.19 and 13.7-15.8% at T = 1.63 (README,
+/// *Dam break*). Refining makes the lead larger (T = 1.19: 20.3 / 20.6 /
+/// 22.3% at a/l0 = 10 / 20 / 40), no solver setting tried moves it below
+/// 17%, and it is set before T = 1 (Z matches at T = 0.41 and leads by
+/// 16.5% at T = 0.84): an instantly released inviscid column against an
+/// experiment whose gate takes time to lift (VALIDATION.md). A trial
+/// surface-tension force with wall adhesion for a 60-120° contact angle
+/// leaves it at 17.7-18.9%.
 #[test]
 #[ignore = "known failure: the front leads Martin & Moyce by 15.7-20.6% for T <= 1.83 (see doc comment)"]
 fn surge_front_within_15_percent_for_every_t_from_1_to_3() {
