@@ -75,6 +75,10 @@ pub struct Particles {
     pub velocity: Vec<DVec2>,
     /// Pressure, Pa (gauge).
     pub pressure: Vec<f64>,
+    /// The last pressure solve's own value, Pa, before negative pressures
+    /// are clamped (0 for particles that were not unknowns): the next
+    /// solve's warm start.
+    pub solved_pressure: Vec<f64>,
     /// Particle number density at the last predicted positions, dimensionless.
     pub number_density: Vec<f64>,
     /// Boundary condition in the last pressure solve.
@@ -88,6 +92,7 @@ impl Particles {
         self.position.push(position);
         self.velocity.push(DVec2::ZERO);
         self.pressure.push(0.0);
+        self.solved_pressure.push(0.0);
         self.number_density.push(0.0);
         self.condition.push(PressureCondition::Excluded);
     }
@@ -121,6 +126,7 @@ impl Particles {
         retain(&mut self.position, &keep);
         retain(&mut self.velocity, &keep);
         retain(&mut self.pressure, &keep);
+        retain(&mut self.solved_pressure, &keep);
         retain(&mut self.number_density, &keep);
         retain(&mut self.condition, &keep);
     }
@@ -156,5 +162,6 @@ mod tests {
         assert_eq!(p.velocity.len(), 4);
         assert_eq!(p.condition.len(), 4);
         assert_eq!(p.number_density.len(), 4);
+        assert_eq!(p.solved_pressure.len(), 4);
     }
 }
