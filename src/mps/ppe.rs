@@ -46,11 +46,9 @@ pub struct SolverLimits {
     pub min_iterations: usize,
     /// Iterations at most.
     pub max_iterations: usize,
-    /// Diagonal blocks of the preconditioner (contiguous row ranges). The
-    /// incomplete factorisation ignores couplings between blocks, so the
-    /// blocks' sweeps run in parallel; one block is plain DIC. The simulation
-    /// uses one block per solver thread, so results depend on the thread
-    /// count, and only on it.
+    /// Parallel parts of the preconditioner's sweeps (see [`Iccg`]); one
+    /// part is the plain sequential DIC. The simulation uses one per solver
+    /// thread, so results depend on the thread count, and only on it.
     pub preconditioner_blocks: usize,
 }
 
@@ -66,9 +64,30 @@ pub struct SolveReport {
 }
 
 /// Reusable work vectors and the preconditioner of the ICCG solve.
+///
+/// The DIC factorisation is sequential by nature: each pivot needs the ones
+/// before it. To sweep in parallel, the rows (in the caller's order) are cut
+/// into `preconditioner_blocks` contiguous blocks, and the rows of a block
+/// that couple to a later block form that cut's *separator*. The unknowns
+/// are renumbered: the blocks without their separators first, then all
+/// separator rows (a one-level nested dissection). Two blocks then never
+/// couple directly, so their parts of the factorisation and of every sweep
+/// run in parallel, and the separators (a band of a few rows per cut) follow
+/// sequentially. Unlike cutting the factorisation at the block boundaries
+/// (block Jacobi), no coupling is dropped: the preconditioner stays a full
+/// DIC of the renumbered matrix.
 #[derive(Clone, Debug, Default)]
 pub struct Iccg {
-    /// DIC pivots `d̃_i`.
+    /// The matrix renumbered (`new → old` is `order`).
+    matrix: SparseSymmetric,
+    /// Old row of each new row.
+    order: Vec<u32>,
+    /// New row of each old row.
+    new_of: Vec<u32>,
+    /// First new row of each parallel block; the last entry is the first
+    /// separator row.
+    block_starts: Vec<usize>,
+    /// DIC pivots `d̃_i` (new order, as every vector below).
     pivot: Vec<f64>,
     /// `1 / d̃_i`.
     inverse_pivot: Vec<f64>,
@@ -76,11 +95,6 @@ pub struct Iccg {
     sqrt_pivot: Vec<f64>,
     /// `a_ii - 2 d̃_i`, the diagonal left over in Eisenstat's splitting.
     diagonal_excess: Vec<f64>,
-    /// First row of each block, and `n` at the end.
-    block_starts: Vec<usize>,
-    /// Couplings between blocks (ignored by the factorisation), CSR over rows.
-    cross_offsets: Vec<usize>,
-    cross: Vec<(u32, f64)>,
     /// Transformed unknowns `x̂`.
     transformed: Vec<f64>,
     /// Transformed residual `r̂`.
@@ -93,6 +107,9 @@ pub struct Iccg {
     scratch: Vec<f64>,
     /// Transformed right-hand side `b̂`.
     rhs: Vec<f64>,
+    /// `b` and `x` renumbered.
+    b: Vec<f64>,
+    x: Vec<f64>,
 }
 
 fn dot(a: &[f64], b: &[f64]) -> f64 {
@@ -124,7 +141,8 @@ fn row_dot(values: &[f64], columns: &[u32], x: &[f64], shift: usize) -> f64 {
     (acc[0] + acc[1]) + (acc[2] + acc[3])
 }
 
-/// Splits `v` at the block starts into one mutable slice per block.
+/// Splits `v` at the block starts into one mutable slice per block (from
+/// `starts[0]` to the last start).
 fn split_blocks<'a, T>(mut v: &'a mut [T], starts: &[usize]) -> Vec<&'a mut [T]> {
     let mut out = Vec::with_capacity(starts.len());
     for w in starts.windows(2) {
@@ -135,68 +153,132 @@ fn split_blocks<'a, T>(mut v: &'a mut [T], starts: &[usize]) -> Vec<&'a mut [T]>
     out
 }
 
-/// Strictly-lower entries of `row` inside the block starting at `first`.
-#[inline]
-fn lower_in_block(a: &SparseSymmetric, row: usize, first: usize) -> std::ops::Range<usize> {
-    let mut k = a.row_offsets[row];
-    let end = a.diagonal[row];
-    while k < end && (a.columns[k] as usize) < first {
-        k += 1;
-    }
-    k..end
-}
-
-/// Strictly-upper entries of `row` inside the block ending before `end_row`.
-#[inline]
-fn upper_in_block(a: &SparseSymmetric, row: usize, end_row: usize) -> std::ops::Range<usize> {
-    let start = a.diagonal[row] + 1;
-    let mut k = a.row_offsets[row + 1];
-    while k > start && (a.columns[k - 1] as usize) >= end_row {
-        k -= 1;
-    }
-    start..k
-}
-
 impl Iccg {
-    /// Block diagonal incomplete Cholesky factorisation (DIC, the IC(0)
-    /// variant whose off-diagonal factor entries equal those of `A`, as in
-    /// OpenFOAM's DICPCG), per diagonal block of rows:
-    /// `M = (D̃ + L) D̃⁻¹ (D̃ + U)` with `d̃_i = a_ii - Σ_{k<i} a_ik² / d̃_k` over
-    /// `k` in the same block. Rows whose pivot would not be positive fall
-    /// back to `d̃_i = a_ii`. Also collects the couplings between blocks.
+    /// Renumbers `a` (see [`Iccg`]) and computes the DIC factorisation (the
+    /// IC(0) variant whose off-diagonal factor entries equal those of `A`, as
+    /// in OpenFOAM's DICPCG): `M = (D̃ + L) D̃⁻¹ (D̃ + U)` with
+    /// `d̃_i = a_ii - Σ_{k<i} a_ik² / d̃_k`. Rows whose pivot would not be
+    /// positive fall back to `d̃_i = a_ii`.
     fn factorise(&mut self, a: &SparseSymmetric, blocks: usize) {
         let n = a.rows();
         let blocks = blocks.clamp(1, n.max(1));
-        self.block_starts.clear();
-        self.block_starts
-            .extend((0..=blocks).map(|b| b * n / blocks));
-        self.pivot.clear();
-        self.pivot.resize(n, 0.0);
-        let starts = self.block_starts.clone();
-        let cross_per_block: Vec<Vec<(usize, u32, f64)>> = split_blocks(&mut self.pivot, &starts)
+        let old_starts: Vec<usize> = (0..=blocks).map(|b| b * n / blocks).collect();
+        // A row is a separator row when it couples to a later block.
+        let block_of = |row: usize| old_starts.partition_point(|&s| s <= row) - 1;
+        let separator: Vec<bool> = (0..n)
             .into_par_iter()
-            .enumerate()
-            .map(|(b, pivot)| {
-                let (first, end) = (starts[b], starts[b + 1]);
-                let mut cross = Vec::new();
-                for i in first..end {
-                    let mut d = a.values[a.diagonal[i]];
-                    for k in a.row_offsets[i]..a.row_offsets[i + 1] {
-                        let col = a.columns[k] as usize;
-                        if col < first || col >= end {
-                            cross.push((i, a.columns[k], a.values[k]));
-                        } else if col < i {
-                            d -= a.values[k] * a.values[k] / pivot[col - first];
-                        }
-                    }
-                    if !(d > 0.0 && d.is_finite()) {
-                        d = a.values[a.diagonal[i]];
-                    }
-                    pivot[i - first] = d;
-                }
-                cross
+            .map(|i| {
+                let last = a.columns[a.row_offsets[i + 1] - 1] as usize;
+                last >= old_starts[block_of(i) + 1]
             })
             .collect();
+        self.order.clear();
+        self.block_starts.clear();
+        for b in 0..blocks {
+            self.block_starts.push(self.order.len());
+            self.order.extend(
+                (old_starts[b]..old_starts[b + 1])
+                    .filter(|&i| !separator[i])
+                    .map(|i| i as u32),
+            );
+        }
+        self.block_starts.push(self.order.len());
+        self.order
+            .extend((0..n).filter(|&i| separator[i]).map(|i| i as u32));
+        self.new_of.clear();
+        self.new_of.resize(n, 0);
+        for (new, &old) in self.order.iter().enumerate() {
+            self.new_of[old as usize] = new as u32;
+        }
+
+        // The renumbered matrix. Within each group (block interiors, then
+        // separators) the old order is kept, so a row's columns stay
+        // ascending when its interior columns are put before its separator
+        // columns: no sort.
+        let m = &mut self.matrix;
+        m.row_offsets.clear();
+        m.row_offsets.push(0);
+        for &old in &self.order {
+            let old = old as usize;
+            let len = a.row_offsets[old + 1] - a.row_offsets[old];
+            m.row_offsets.push(m.row_offsets.last().unwrap() + len);
+        }
+        let total = *m.row_offsets.last().unwrap();
+        m.columns.clear();
+        m.columns.resize(total, 0);
+        m.values.clear();
+        m.values.resize(total, 0.0);
+        m.diagonal.clear();
+        m.diagonal.resize(n, 0);
+        {
+            let mut rows: Vec<(&mut [u32], &mut [f64])> = Vec::with_capacity(n);
+            let mut cols_rest = m.columns.as_mut_slice();
+            let mut vals_rest = m.values.as_mut_slice();
+            for w in m.row_offsets.windows(2) {
+                let (ch, ct) = cols_rest.split_at_mut(w[1] - w[0]);
+                let (vh, vt) = vals_rest.split_at_mut(w[1] - w[0]);
+                rows.push((ch, vh));
+                cols_rest = ct;
+                vals_rest = vt;
+            }
+            let new_of = &self.new_of;
+            let order = &self.order;
+            rows.into_par_iter()
+                .zip(m.diagonal.par_iter_mut())
+                .enumerate()
+                .for_each(|(new, ((cols, vals), diag))| {
+                    let old = order[new] as usize;
+                    let range = a.row_offsets[old]..a.row_offsets[old + 1];
+                    let mut k = 0;
+                    for pass_separators in [false, true] {
+                        for e in range.clone() {
+                            let c = a.columns[e] as usize;
+                            if separator[c] == pass_separators {
+                                cols[k] = new_of[c];
+                                vals[k] = a.values[e];
+                                if c == old {
+                                    *diag = k;
+                                }
+                                k += 1;
+                            }
+                        }
+                    }
+                });
+        }
+        for (r, d) in m.diagonal.iter_mut().enumerate() {
+            *d += m.row_offsets[r];
+        }
+
+        // Pivots: the blocks in parallel (their lower triangles stay inside
+        // them), then the separator rows in order.
+        let m = &self.matrix;
+        let pivot_of = |i: usize, pivots: &[f64], shift: usize| {
+            let mut d = m.values[m.diagonal[i]];
+            for k in m.row_offsets[i]..m.diagonal[i] {
+                let v = m.values[k];
+                d -= v * v / pivots[m.columns[k] as usize - shift];
+            }
+            if d > 0.0 && d.is_finite() {
+                d
+            } else {
+                m.values[m.diagonal[i]]
+            }
+        };
+        self.pivot.clear();
+        self.pivot.resize(n, 0.0);
+        let starts = &self.block_starts;
+        split_blocks(&mut self.pivot, starts)
+            .into_par_iter()
+            .enumerate()
+            .for_each(|(b, pb)| {
+                let first = starts[b];
+                for i in first..starts[b + 1] {
+                    pb[i - first] = pivot_of(i, pb, first);
+                }
+            });
+        for i in starts[blocks]..n {
+            self.pivot[i] = pivot_of(i, &self.pivot, 0);
+        }
         self.inverse_pivot.clear();
         self.inverse_pivot
             .extend(self.pivot.iter().map(|d| 1.0 / d));
@@ -204,97 +286,135 @@ impl Iccg {
         self.sqrt_pivot.extend(self.pivot.iter().map(|d| d.sqrt()));
         self.diagonal_excess.clear();
         self.diagonal_excess
-            .extend((0..n).map(|i| a.values[a.diagonal[i]] - 2.0 * self.pivot[i]));
-        self.cross_offsets.clear();
-        self.cross_offsets.resize(n + 1, 0);
-        self.cross.clear();
-        for (row, col, value) in cross_per_block.into_iter().flatten() {
-            self.cross_offsets[row + 1] += 1;
-            self.cross.push((col, value));
-        }
-        for i in 0..n {
-            self.cross_offsets[i + 1] += self.cross_offsets[i];
-        }
+            .extend((0..n).map(|i| m.values[m.diagonal[i]] - 2.0 * self.pivot[i]));
     }
 
-    /// `out = D̃^½ L̂⁻¹ v` with `L̂ = D̃ + L` (forward sweeps per block).
-    fn forward_scaled(&self, a: &SparseSymmetric, v: &[f64], out: &mut [f64]) {
+    /// `out = L̂⁻¹ w` with `L̂ = D̃ + L`, `w_i = input(i)`: the blocks'
+    /// forward sweeps in parallel, then the separator rows.
+    fn forward(&self, input: impl Fn(usize) -> f64 + Sync, out: &mut [f64]) {
+        let m = &self.matrix;
         let starts = &self.block_starts;
-        split_blocks(out, starts)
+        let separators = *starts.last().unwrap_or(&0);
+        let (head, tail) = out.split_at_mut(separators);
+        split_blocks(head, starts)
             .into_par_iter()
             .enumerate()
             .for_each(|(b, ob)| {
                 let first = starts[b];
                 for i in first..starts[b + 1] {
-                    let r = lower_in_block(a, i, first);
-                    let s = v[i] - row_dot(&a.values[r.clone()], &a.columns[r], ob, first);
+                    let r = m.row_offsets[i]..m.diagonal[i];
+                    let s = input(i) - row_dot(&m.values[r.clone()], &m.columns[r], ob, first);
                     ob[i - first] = s * self.inverse_pivot[i];
                 }
-                for (local, o) in ob.iter_mut().enumerate() {
-                    *o *= self.sqrt_pivot[first + local];
-                }
             });
+        for i in separators..m.rows() {
+            // Lower entries: block rows (done) and earlier separator rows.
+            let r = m.row_offsets[i]..m.diagonal[i];
+            let split =
+                r.start + m.columns[r.clone()].partition_point(|&c| (c as usize) < separators);
+            let s = input(i)
+                - row_dot(
+                    &m.values[r.start..split],
+                    &m.columns[r.start..split],
+                    head,
+                    0,
+                )
+                - row_dot(
+                    &m.values[split..r.end],
+                    &m.columns[split..r.end],
+                    tail,
+                    separators,
+                );
+            tail[i - separators] = s * self.inverse_pivot[i];
+        }
     }
 
-    /// `out = Û⁻¹ D̃^½ v` with `Û = D̃ + U` (backward sweeps per block).
-    fn backward_scaled(&self, a: &SparseSymmetric, v: &[f64], out: &mut [f64]) {
+    /// `out = Û⁻¹ w` with `Û = D̃ + U`, `w_i = input(i)`: the separator rows
+    /// backwards, then the blocks' backward sweeps in parallel.
+    fn backward(&self, input: impl Fn(usize) -> f64 + Sync, out: &mut [f64]) {
+        let m = &self.matrix;
         let starts = &self.block_starts;
-        split_blocks(out, starts)
+        let n = m.rows();
+        let separators = *starts.last().unwrap_or(&0);
+        let (head, tail) = out.split_at_mut(separators);
+        for i in (separators..n).rev() {
+            // Upper entries of a separator row are later separator rows.
+            let r = m.diagonal[i] + 1..m.row_offsets[i + 1];
+            let s = input(i) - row_dot(&m.values[r.clone()], &m.columns[r], tail, separators);
+            tail[i - separators] = s * self.inverse_pivot[i];
+        }
+        let tail: &[f64] = tail;
+        split_blocks(head, starts)
             .into_par_iter()
             .enumerate()
             .for_each(|(b, ob)| {
-                let (first, end) = (starts[b], starts[b + 1]);
-                for i in (first..end).rev() {
-                    let r = upper_in_block(a, i, end);
-                    let s = self.sqrt_pivot[i] * v[i]
-                        - row_dot(&a.values[r.clone()], &a.columns[r], ob, first);
+                let first = starts[b];
+                for i in (first..starts[b + 1]).rev() {
+                    // Upper entries: later rows of the block, then separator rows.
+                    let r = m.diagonal[i] + 1..m.row_offsets[i + 1];
+                    let split = r.start
+                        + m.columns[r.clone()].partition_point(|&c| (c as usize) < separators);
+                    let s = input(i)
+                        - row_dot(
+                            &m.values[r.start..split],
+                            &m.columns[r.start..split],
+                            ob,
+                            first,
+                        )
+                        - row_dot(
+                            &m.values[split..r.end],
+                            &m.columns[split..r.end],
+                            tail,
+                            separators,
+                        );
                     ob[i - first] = s * self.inverse_pivot[i];
                 }
             });
     }
 
     /// `Â v = D̃^½ L̂⁻¹ A Û⁻¹ D̃^½ v` by Eisenstat's trick: with
-    /// `A = L̂ + Û + (D - 2D̃) + C` (`C` the couplings between blocks),
-    /// `L̂⁻¹ A Û⁻¹ w = t + L̂⁻¹ (w + (D - 2D̃ + C) t)`, `t = Û⁻¹ w`: two
+    /// `A = L̂ + Û + (D - 2D̃)`,
+    /// `L̂⁻¹ A Û⁻¹ w = t + L̂⁻¹ (w + (D - 2D̃) t)`, `t = Û⁻¹ w`: two
     /// triangular sweeps and no separate product with `A`. Returns `v · Â v`.
-    fn apply_transformed(&mut self, a: &SparseSymmetric) -> f64 {
+    fn apply_transformed(&mut self) -> f64 {
         let mut scratch = std::mem::take(&mut self.scratch);
-        self.backward_scaled(a, &self.direction, &mut scratch);
-        let starts = &self.block_starts;
+        let mut product = std::mem::take(&mut self.product);
+        {
+            let v = &self.direction;
+            self.backward(|i| self.sqrt_pivot[i] * v[i], &mut scratch);
+            let t = &scratch;
+            self.forward(
+                |i| self.sqrt_pivot[i] * v[i] + self.diagonal_excess[i] * t[i],
+                &mut product,
+            );
+        }
         let v = &self.direction;
         let t = &scratch;
-        let partials: Vec<f64> = split_blocks(&mut self.product, starts)
-            .into_par_iter()
+        let sqrt_pivot = &self.sqrt_pivot;
+        let pap: f64 = product
+            .par_chunks_mut(DOT_BLOCK)
             .enumerate()
-            .map(|(b, ob)| {
-                let first = starts[b];
-                for i in first..starts[b + 1] {
-                    let mut s = self.sqrt_pivot[i] * v[i] + self.diagonal_excess[i] * t[i];
-                    for &(col, value) in
-                        &self.cross[self.cross_offsets[i]..self.cross_offsets[i + 1]]
-                    {
-                        s += value * t[col as usize];
-                    }
-                    let r = lower_in_block(a, i, first);
-                    s -= row_dot(&a.values[r.clone()], &a.columns[r], ob, first);
-                    ob[i - first] = s * self.inverse_pivot[i];
-                }
+            .map(|(c, chunk)| {
                 let mut partial = 0.0;
-                for (local, o) in ob.iter_mut().enumerate() {
-                    let i = first + local;
-                    *o = self.sqrt_pivot[i] * (t[i] + *o);
+                for (local, o) in chunk.iter_mut().enumerate() {
+                    let i = c * DOT_BLOCK + local;
+                    *o = sqrt_pivot[i] * (t[i] + *o);
                     partial += *o * v[i];
                 }
                 partial
             })
-            .collect();
+            .collect::<Vec<f64>>()
+            .iter()
+            .sum();
         self.scratch = scratch;
-        partials.iter().sum()
+        self.product = product;
+        pap
     }
 
-    /// Solves `A x = b` by conjugate gradients preconditioned with the block
-    /// DIC factorisation (Eisenstat's form), starting from the `x` given
-    /// (warm start). Convergence is checked on the true residual `b - A x`.
+    /// Solves `A x = b` by conjugate gradients preconditioned with the DIC
+    /// factorisation of the renumbered matrix (Eisenstat's form), starting
+    /// from the `x` given (warm start). Convergence is checked on the true
+    /// residual `b - A x`.
     pub fn solve(
         &mut self,
         a: &SparseSymmetric,
@@ -323,32 +443,38 @@ impl Iccg {
             v.clear();
             v.resize(n, 0.0);
         }
+        self.b.clear();
+        self.b.extend(self.order.iter().map(|&o| b[o as usize]));
+        self.x.clear();
+        self.x.extend(self.order.iter().map(|&o| x[o as usize]));
 
         // x̂ = D̃^-½ Û x; b̂ = D̃^½ L̂⁻¹ b; r̂ = b̂ - Â x̂.
         {
-            let starts = &self.block_starts;
-            let x_in: &[f64] = x;
-            split_blocks(&mut self.transformed, starts)
-                .into_par_iter()
+            let m = &self.matrix;
+            let x_in = &self.x;
+            let pivot = &self.pivot;
+            let sqrt_pivot = &self.sqrt_pivot;
+            self.transformed
+                .par_iter_mut()
                 .enumerate()
-                .for_each(|(blk, ob)| {
-                    let (first, end) = (starts[blk], starts[blk + 1]);
-                    for i in first..end {
-                        let mut s = self.pivot[i] * x_in[i];
-                        for k in upper_in_block(a, i, end) {
-                            s += a.values[k] * x_in[a.columns[k] as usize];
-                        }
-                        ob[i - first] = s / self.sqrt_pivot[i];
-                    }
+                .for_each(|(i, t)| {
+                    let r = m.diagonal[i] + 1..m.row_offsets[i + 1];
+                    let s =
+                        pivot[i] * x_in[i] + row_dot(&m.values[r.clone()], &m.columns[r], x_in, 0);
+                    *t = s / sqrt_pivot[i];
                 });
         }
         let mut b_hat = std::mem::take(&mut self.rhs);
         b_hat.clear();
         b_hat.resize(n, 0.0);
-        self.forward_scaled(a, b, &mut b_hat);
+        self.forward(|i| self.b[i], &mut b_hat);
+        b_hat
+            .par_iter_mut()
+            .zip(&self.sqrt_pivot)
+            .for_each(|(v, s)| *v *= s);
         let b_hat_norm = dot(&b_hat, &b_hat).sqrt();
         self.direction.copy_from_slice(&self.transformed);
-        self.apply_transformed(a);
+        self.apply_transformed();
         self.residual
             .par_iter_mut()
             .zip(b_hat.par_iter().zip(&self.product))
@@ -358,11 +484,12 @@ impl Iccg {
 
         let mut iterations = 0;
         let mut target = limits.tolerance;
+        let mut x_new = std::mem::take(&mut self.x);
         let relative_residual = loop {
             while iterations < limits.max_iterations
                 && (iterations < limits.min_iterations || rr.sqrt() > target * b_hat_norm)
             {
-                let pap = self.apply_transformed(a);
+                let pap = self.apply_transformed();
                 if pap.is_nan() || pap <= 0.0 || rr == 0.0 {
                     break;
                 }
@@ -394,9 +521,10 @@ impl Iccg {
                     .for_each(|(p, r)| *p = r + beta * *p);
             }
             // x = Û⁻¹ D̃^½ x̂, and the true relative residual.
-            self.backward_scaled(a, &self.transformed, x);
-            a.multiply(x, &mut self.scratch);
-            let true_rr: f64 = dot_residual(b, &self.scratch);
+            let transformed = &self.transformed;
+            self.backward(|i| self.sqrt_pivot[i] * transformed[i], &mut x_new);
+            self.matrix.multiply(&x_new, &mut self.scratch);
+            let true_rr: f64 = dot_residual(&self.b, &self.scratch);
             let relative = true_rr.sqrt() / b_norm;
             let stalled = rr == 0.0 || target < 1e-3 * limits.tolerance;
             if relative <= limits.tolerance || iterations >= limits.max_iterations || stalled {
@@ -405,6 +533,10 @@ impl Iccg {
             // The transformed residual understated the true one: aim lower.
             target *= (0.5 * limits.tolerance / relative).min(0.5);
         };
+        for (new, &old) in self.order.iter().enumerate() {
+            x[old as usize] = x_new[new];
+        }
+        self.x = x_new;
         self.rhs = b_hat;
         SolveReport {
             iterations,
@@ -510,6 +642,38 @@ mod tests {
                 .map(|(p, q)| (p - q).abs())
                 .fold(0.0, f64::max);
             assert!(err < 1e-7, "{blocks} blocks: max error {err}");
+        }
+    }
+
+    #[test]
+    fn separator_ordering_keeps_the_single_block_iteration_count() {
+        // Block Jacobi (the factorisation cut at the block boundaries) took
+        // 45 → 53 (2 blocks), 54 (3) and 57 (8) iterations on this grid; the
+        // renumbered full DIC 46, 46 and 48.
+        let a = grid_matrix(60);
+        let n = a.rows();
+        let exact: Vec<f64> = (0..n).map(|i| (i as f64 * 0.11).cos()).collect();
+        let mut b = vec![0.0; n];
+        a.multiply(&exact, &mut b);
+        let iterations = |blocks| {
+            let mut x = vec![0.0; n];
+            let limits = SolverLimits {
+                tolerance: 1e-8,
+                min_iterations: 0,
+                max_iterations: 500,
+                preconditioner_blocks: blocks,
+            };
+            let report = Iccg::default().solve(&a, &b, &mut x, limits);
+            assert!(report.converged, "{blocks} blocks: {report:?}");
+            report.iterations
+        };
+        let one = iterations(1);
+        for blocks in [2, 3, 8] {
+            let k = iterations(blocks);
+            assert!(
+                k <= one + 3,
+                "{blocks} blocks: {k} iterations against {one}"
+            );
         }
     }
 
