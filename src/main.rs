@@ -113,6 +113,8 @@ fn main() -> ExitCode {
     };
     if cli.no_window {
         let out_dir = cli.out.clone().unwrap_or_else(|| PathBuf::from("out"));
+        let (max_iterations, tolerance) =
+            (case.solver.ppe_max_iterations, case.solver.ppe_tolerance);
         let options = HeadlessOptions {
             case,
             source,
@@ -122,6 +124,21 @@ fn main() -> ExitCode {
         };
         return match run_headless(options) {
             Ok(summary) => {
+                if summary.ppe.unconverged_steps > 0 {
+                    // Not a failure (each residual stayed below
+                    // solver.ppe_failure_residual), but the pressures are
+                    // less accurate than the case asked for.
+                    eprintln!(
+                        "warning: {} of {} pressure solves stopped at solver.ppe_max_iterations = {} \
+                         above solver.ppe_tolerance = {:e} (largest residual {:.1e}); \
+                         raise solver.ppe_max_iterations for converged pressures",
+                        summary.ppe.unconverged_steps,
+                        summary.steps,
+                        max_iterations,
+                        tolerance,
+                        summary.ppe.max_residual
+                    );
+                }
                 if !cli.quiet {
                     eprintln!(
                         "completed {} steps, t = {:.4} s in {:.2} s wall; wrote {}",

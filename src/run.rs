@@ -309,6 +309,11 @@ impl Run {
         self.vtk_files
     }
 
+    /// Pressure-solve statistics so far.
+    pub fn ppe_summary(&self) -> &PpeSummary {
+        &self.ppe
+    }
+
     /// The case this run came from.
     pub fn case(&self) -> &CaseFile {
         &self.case

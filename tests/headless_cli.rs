@@ -90,3 +90,39 @@ fn numerical_failure_exits_1_and_keeps_what_was_computed() {
     let csv = std::fs::read_to_string(out.path().join("probes.csv")).expect("probes.csv");
     assert!(csv.lines().count() >= 2, "header and t = 0 row kept");
 }
+
+#[test]
+fn unconverged_pressure_solves_are_reported_but_not_fatal() {
+    let out = tempfile::tempdir().expect("temp dir");
+    let dir = out.path().to_str().expect("utf-8 path");
+    // Two CG iterations leave the residual above 1e-6 but below the
+    // failure threshold: the run completes and says so.
+    let r = mps_lab(&[
+        "--no-window",
+        "--quiet",
+        "--case",
+        "cases/hydrostatic.toml",
+        "--until",
+        "0.02",
+        "--set",
+        "solver.ppe_min_iterations=0",
+        "--set",
+        "solver.ppe_max_iterations=2",
+        "--set",
+        "solver.ppe_failure_residual=1.0",
+        "--out",
+        dir,
+    ]);
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    let stderr = String::from_utf8_lossy(&r.stderr);
+    assert!(
+        stderr.contains("pressure solves stopped at solver.ppe_max_iterations = 2")
+            && stderr.contains("raise solver.ppe_max_iterations"),
+        "{stderr}"
+    );
+    let summary: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(out.path().join("summary.json")).expect("summary"),
+    )
+    .expect("valid JSON");
+    assert!(summary["ppe"]["unconverged_steps"].as_u64().expect("count") > 0);
+}

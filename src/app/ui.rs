@@ -494,6 +494,16 @@ fn status_section(ui: &mut egui::Ui, p: &PanelParams, state: &PanelState) {
             last.ppe.iterations, last.ppe.relative_residual, last.dt
         ));
     }
+    let unconverged = p.run.0.ppe_summary().unconverged_steps;
+    if unconverged > 0 {
+        ui.colored_label(
+            egui::Color32::from_rgb(230, 170, 40),
+            format!(
+                "{unconverged} pressure solves stopped at the iteration cap \
+                 (raise solver.ppe_max_iterations)"
+            ),
+        );
+    }
     if p.clock.paused {
         ui.label("paused");
     }
