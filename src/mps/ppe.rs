@@ -78,8 +78,11 @@ pub struct SolveReport {
 /// DIC of the renumbered matrix.
 #[derive(Clone, Debug, Default)]
 pub struct Iccg {
-    /// The matrix renumbered (`new → old` is `order`).
+    /// The matrix renumbered (`new → old` is `order`), when there are
+    /// several blocks; one block is solved in the caller's order.
     matrix: SparseSymmetric,
+    /// Whether `matrix` and `order` are in use.
+    renumbered: bool,
     /// Old row of each new row.
     order: Vec<u32>,
     /// New row of each old row.
@@ -162,6 +165,13 @@ impl Iccg {
     fn factorise(&mut self, a: &SparseSymmetric, blocks: usize) {
         let n = a.rows();
         let blocks = blocks.clamp(1, n.max(1));
+        self.renumbered = blocks > 1;
+        if !self.renumbered {
+            self.block_starts.clear();
+            self.block_starts.extend([0, n]);
+            self.compute_pivots(a);
+            return;
+        }
         let old_starts: Vec<usize> = (0..=blocks).map(|b| b * n / blocks).collect();
         // A row is a separator row when it couples to a later block.
         let block_of = |row: usize| old_starts.partition_point(|&s| s <= row) - 1;
@@ -249,9 +259,21 @@ impl Iccg {
             *d += m.row_offsets[r];
         }
 
-        // Pivots: the blocks in parallel (their lower triangles stay inside
-        // them), then the separator rows in order.
-        let m = &self.matrix;
+        let matrix = std::mem::take(&mut self.matrix);
+        self.compute_pivots(&matrix);
+        self.matrix = matrix;
+    }
+
+    /// The matrix the sweeps use: the renumbered one, or the caller's.
+    fn sweep_matrix<'a>(&'a self, a: &'a SparseSymmetric) -> &'a SparseSymmetric {
+        if self.renumbered { &self.matrix } else { a }
+    }
+
+    /// Pivots of `m` (in sweep order): the blocks in parallel (their lower
+    /// triangles stay inside them), then the separator rows in order.
+    fn compute_pivots(&mut self, m: &SparseSymmetric) {
+        let n = m.rows();
+        let blocks = self.block_starts.len() - 1;
         let pivot_of = |i: usize, pivots: &[f64], shift: usize| {
             let mut d = m.values[m.diagonal[i]];
             for k in m.row_offsets[i]..m.diagonal[i] {
@@ -291,8 +313,8 @@ impl Iccg {
 
     /// `out = L̂⁻¹ w` with `L̂ = D̃ + L`, `w_i = input(i)`: the blocks'
     /// forward sweeps in parallel, then the separator rows.
-    fn forward(&self, input: impl Fn(usize) -> f64 + Sync, out: &mut [f64]) {
-        let m = &self.matrix;
+    fn forward(&self, a: &SparseSymmetric, input: impl Fn(usize) -> f64 + Sync, out: &mut [f64]) {
+        let m = self.sweep_matrix(a);
         let starts = &self.block_starts;
         let separators = *starts.last().unwrap_or(&0);
         let (head, tail) = out.split_at_mut(separators);
@@ -331,8 +353,8 @@ impl Iccg {
 
     /// `out = Û⁻¹ w` with `Û = D̃ + U`, `w_i = input(i)`: the separator rows
     /// backwards, then the blocks' backward sweeps in parallel.
-    fn backward(&self, input: impl Fn(usize) -> f64 + Sync, out: &mut [f64]) {
-        let m = &self.matrix;
+    fn backward(&self, a: &SparseSymmetric, input: impl Fn(usize) -> f64 + Sync, out: &mut [f64]) {
+        let m = self.sweep_matrix(a);
         let starts = &self.block_starts;
         let n = m.rows();
         let separators = *starts.last().unwrap_or(&0);
@@ -376,14 +398,15 @@ impl Iccg {
     /// `A = L̂ + Û + (D - 2D̃)`,
     /// `L̂⁻¹ A Û⁻¹ w = t + L̂⁻¹ (w + (D - 2D̃) t)`, `t = Û⁻¹ w`: two
     /// triangular sweeps and no separate product with `A`. Returns `v · Â v`.
-    fn apply_transformed(&mut self) -> f64 {
+    fn apply_transformed(&mut self, a: &SparseSymmetric) -> f64 {
         let mut scratch = std::mem::take(&mut self.scratch);
         let mut product = std::mem::take(&mut self.product);
         {
             let v = &self.direction;
-            self.backward(|i| self.sqrt_pivot[i] * v[i], &mut scratch);
+            self.backward(a, |i| self.sqrt_pivot[i] * v[i], &mut scratch);
             let t = &scratch;
             self.forward(
+                a,
                 |i| self.sqrt_pivot[i] * v[i] + self.diagonal_excess[i] * t[i],
                 &mut product,
             );
@@ -444,13 +467,18 @@ impl Iccg {
             v.resize(n, 0.0);
         }
         self.b.clear();
-        self.b.extend(self.order.iter().map(|&o| b[o as usize]));
         self.x.clear();
-        self.x.extend(self.order.iter().map(|&o| x[o as usize]));
+        if self.renumbered {
+            self.b.extend(self.order.iter().map(|&o| b[o as usize]));
+            self.x.extend(self.order.iter().map(|&o| x[o as usize]));
+        } else {
+            self.b.extend_from_slice(b);
+            self.x.extend_from_slice(x);
+        }
 
         // x̂ = D̃^-½ Û x; b̂ = D̃^½ L̂⁻¹ b; r̂ = b̂ - Â x̂.
         {
-            let m = &self.matrix;
+            let m = if self.renumbered { &self.matrix } else { a };
             let x_in = &self.x;
             let pivot = &self.pivot;
             let sqrt_pivot = &self.sqrt_pivot;
@@ -467,14 +495,14 @@ impl Iccg {
         let mut b_hat = std::mem::take(&mut self.rhs);
         b_hat.clear();
         b_hat.resize(n, 0.0);
-        self.forward(|i| self.b[i], &mut b_hat);
+        self.forward(a, |i| self.b[i], &mut b_hat);
         b_hat
             .par_iter_mut()
             .zip(&self.sqrt_pivot)
             .for_each(|(v, s)| *v *= s);
         let b_hat_norm = dot(&b_hat, &b_hat).sqrt();
         self.direction.copy_from_slice(&self.transformed);
-        self.apply_transformed();
+        self.apply_transformed(a);
         self.residual
             .par_iter_mut()
             .zip(b_hat.par_iter().zip(&self.product))
@@ -489,7 +517,7 @@ impl Iccg {
             while iterations < limits.max_iterations
                 && (iterations < limits.min_iterations || rr.sqrt() > target * b_hat_norm)
             {
-                let pap = self.apply_transformed();
+                let pap = self.apply_transformed(a);
                 if pap.is_nan() || pap <= 0.0 || rr == 0.0 {
                     break;
                 }
@@ -522,8 +550,9 @@ impl Iccg {
             }
             // x = Û⁻¹ D̃^½ x̂, and the true relative residual.
             let transformed = &self.transformed;
-            self.backward(|i| self.sqrt_pivot[i] * transformed[i], &mut x_new);
-            self.matrix.multiply(&x_new, &mut self.scratch);
+            self.backward(a, |i| self.sqrt_pivot[i] * transformed[i], &mut x_new);
+            let m = if self.renumbered { &self.matrix } else { a };
+            m.multiply(&x_new, &mut self.scratch);
             let true_rr: f64 = dot_residual(&self.b, &self.scratch);
             let relative = true_rr.sqrt() / b_norm;
             let stalled = rr == 0.0 || target < 1e-3 * limits.tolerance;
@@ -533,8 +562,12 @@ impl Iccg {
             // The transformed residual understated the true one: aim lower.
             target *= (0.5 * limits.tolerance / relative).min(0.5);
         };
-        for (new, &old) in self.order.iter().enumerate() {
-            x[old as usize] = x_new[new];
+        if self.renumbered {
+            for (new, &old) in self.order.iter().enumerate() {
+                x[old as usize] = x_new[new];
+            }
+        } else {
+            x.copy_from_slice(&x_new);
         }
         self.x = x_new;
         self.rhs = b_hat;
