@@ -21,8 +21,9 @@
 //!   linear in t, a least-squares line with R² > 0.95 and a positive slope.
 //!
 //! The test runs `l0 = 5 mm` (about 10-20 s on 2 cores); the ignored test
-//! runs `l0 = 2.5 mm` (about 7 min): `cargo test --release --test
-//! wedge_wagner -- --ignored --nocapture`.
+//! runs `l0 = 2.5 mm` (about 2 min): `cargo test --release --test
+//! wedge_wagner -- --ignored --nocapture`. Both allow 400 pressure
+//! iterations and fail if any solve stops at that cap.
 
 mod common;
 
@@ -48,11 +49,21 @@ struct Coefficients {
     width_slope: f64,
     width_r2: f64,
     wagner_width_slope: f64,
+    ppe_mean_iterations: f64,
+    ppe_max_iterations: usize,
 }
 
 fn measure(l0: f64) -> Coefficients {
     let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("cases/wedge30_constant_velocity.toml");
-    let overrides = [format!("solver.l0={l0}"), common::TWO_THREADS.to_string()];
+    // The paper's 100 iterations do not converge the unknowns of
+    // l0 = 2.5 mm (98 on average and up to 128 were needed): an unconverged
+    // solve's pressures depend on its starting guess, so allow more and
+    // check below that every solve converged.
+    let overrides = [
+        format!("solver.l0={l0}"),
+        common::TWO_THREADS.to_string(),
+        "solver.ppe_max_iterations=400".to_string(),
+    ];
     let case = CaseFile::load(&path, &overrides).expect("the case file is valid");
     let rho = case.fluid.density;
     let mut run = Run::new(case, "wedge30_constant_velocity.toml").expect("the scene builds");
@@ -101,6 +112,12 @@ fn measure(l0: f64) -> Coefficients {
             }
         }
     }
+    let ppe = run.ppe_summary().clone();
+    let unconverged = ppe.unconverged_steps;
+    assert_eq!(
+        unconverged, 0,
+        "{unconverged} pressure solves did not converge"
+    );
     let force = force_t / t_t / (rho * speed.powi(3));
     let dynamic = 0.5 * rho * speed * speed;
     let (peak_bin, peak_pressure) = bins
@@ -125,6 +142,8 @@ fn measure(l0: f64) -> Coefficients {
         width_slope,
         width_r2,
         wagner_width_slope,
+        ppe_mean_iterations: ppe.mean_iterations,
+        ppe_max_iterations: ppe.max_iterations,
     }
 }
 
@@ -152,7 +171,8 @@ fn check(l0: f64) {
     println!(
         "l0 = {l0} m, window {:?} s: F/(rho V^3 t) = {:.2} ({force_ratio:.3} of Wagner's {wagner_force:.2}); \
          peak Cp = {:.2} at x/c = {:.2} ({cp_ratio:.3} of {wagner_cp:.2}); \
-         dc/dt = {:.3} m/s ({:.3} of Wagner's {:.3}), R^2 = {:.4}",
+         dc/dt = {:.3} m/s ({:.3} of Wagner's {:.3}), R^2 = {:.4}; \
+         PPE {:.1} iterations on average, {} at most",
         WINDOW,
         m.force,
         m.peak_pressure,
@@ -160,7 +180,9 @@ fn check(l0: f64) {
         m.width_slope,
         m.width_slope / m.wagner_width_slope,
         m.wagner_width_slope,
-        m.width_r2
+        m.width_r2,
+        m.ppe_mean_iterations,
+        m.ppe_max_iterations
     );
     assert!(
         (0.6..=1.05).contains(&force_ratio),
@@ -186,7 +208,7 @@ fn wedge30_entry_follows_wagner_at_5mm() {
 }
 
 #[test]
-#[ignore = "2 to 7 minutes on 2 cores; run with --ignored"]
+#[ignore = "about 2 minutes on 2 cores; run with --ignored"]
 fn wedge30_entry_follows_wagner_at_2_5mm() {
     check(0.0025);
 }
