@@ -83,6 +83,10 @@ pub struct Iccg {
     matrix: SparseSymmetric,
     /// Whether `matrix` and `order` are in use.
     renumbered: bool,
+    /// Per row of the sweep matrix, where its upper entries in separator
+    /// columns begin (the backward sweep's split between its own block and
+    /// the separator rows).
+    upper_split: Vec<usize>,
     /// Old row of each new row.
     order: Vec<u32>,
     /// New row of each old row.
@@ -309,6 +313,17 @@ impl Iccg {
         self.diagonal_excess.clear();
         self.diagonal_excess
             .extend((0..n).map(|i| m.values[m.diagonal[i]] - 2.0 * self.pivot[i]));
+        let separators = starts[blocks];
+        self.upper_split.clear();
+        self.upper_split.resize(n, 0);
+        self.upper_split
+            .par_iter_mut()
+            .enumerate()
+            .for_each(|(i, split)| {
+                let upper = m.diagonal[i] + 1..m.row_offsets[i + 1];
+                *split = upper.start
+                    + m.columns[upper].partition_point(|&c| (c as usize) < separators);
+            });
     }
 
     /// `out = L̂⁻¹ w` with `L̂ = D̃ + L`, `w_i = input(i)`: the blocks'
@@ -374,21 +389,22 @@ impl Iccg {
                 for i in (first..starts[b + 1]).rev() {
                     // Upper entries: later rows of the block, then separator rows.
                     let r = m.diagonal[i] + 1..m.row_offsets[i + 1];
-                    let split = r.start
-                        + m.columns[r.clone()].partition_point(|&c| (c as usize) < separators);
-                    let s = input(i)
+                    let split = self.upper_split[i];
+                    let mut s = input(i)
                         - row_dot(
                             &m.values[r.start..split],
                             &m.columns[r.start..split],
                             ob,
                             first,
-                        )
-                        - row_dot(
+                        );
+                    if split < r.end {
+                        s -= row_dot(
                             &m.values[split..r.end],
                             &m.columns[split..r.end],
                             tail,
                             separators,
                         );
+                    }
                     ob[i - first] = s * self.inverse_pivot[i];
                 }
             });
