@@ -13,7 +13,7 @@ use super::operators::{
     DIMENSION, corrected_gradient_with_reference, number_density, vector_laplacian_at,
 };
 use super::particles::{ParticleKind, Particles, PressureCondition};
-use super::ppe::{Iccg, SolveReport, SolverLimits, SparseSymmetric};
+use super::ppe::{BlockOrder, Iccg, SolveReport, SolverLimits, SparseSymmetric};
 
 /// Physical properties of the fluid and the field it sits in.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -243,6 +243,8 @@ pub struct Simulation {
     rhs: Vec<f64>,
     solution: Vec<f64>,
     unknown_of: Vec<u32>,
+    /// The unknowns' order for the parallel preconditioner.
+    order: BlockOrder,
     iccg: Iccg,
     scratch_vectors: Vec<DVec2>,
     time: f64,
@@ -294,6 +296,7 @@ impl Simulation {
             rhs: Vec::new(),
             solution: Vec::new(),
             unknown_of: vec![NOT_UNKNOWN; n],
+            order: BlockOrder::default(),
             iccg: Iccg::default(),
             scratch_vectors: vec![DVec2::ZERO; n],
             time: 0.0,
@@ -533,11 +536,14 @@ impl Simulation {
             tolerance: self.settings.ppe_tolerance,
             min_iterations: self.settings.ppe_min_iterations,
             max_iterations: self.settings.ppe_max_iterations,
-            preconditioner_blocks: self.pool.current_num_threads(),
         };
-        let report = self
-            .iccg
-            .solve(&self.matrix, &self.rhs, &mut self.solution, limits);
+        let report = self.iccg.solve(
+            &self.matrix,
+            self.order.starts(),
+            &self.rhs,
+            &mut self.solution,
+            limits,
+        );
         phases.ppe_solve += t.elapsed();
         // A NaN residual fails too.
         if report.relative_residual.is_nan()
@@ -729,9 +735,10 @@ impl Simulation {
         let n = p.len();
         self.unknown_of.clear();
         self.unknown_of.resize(n, NOT_UNKNOWN);
-        // Unknowns numbered in the grid's cell order, the order of every
-        // neighbour row: each matrix row's columns come out ascending, and the
-        // preconditioner's blocks are spatial slabs.
+        // Unknowns first numbered in the grid's cell order, the order of
+        // every neighbour row (so each row's columns come out ascending, and
+        // the preconditioner's blocks are spatial slabs), then put in the
+        // preconditioner's block order, in which the matrix is assembled.
         let mut rows = 0u32;
         for &i in self.grid.sorted() {
             let i = i as usize;
@@ -747,44 +754,70 @@ impl Simulation {
         let diagonal_shift = rho * self.settings.compressibility / (dt * dt);
         let source = self.settings.source_relaxation * rho / (dt * dt);
         let n0 = self.constants.number_density.n0;
-        let unknown_of = &self.unknown_of;
         let list = &self.neighbours;
-        let row_particles: Vec<u32> = self
-            .grid
-            .sorted()
-            .iter()
-            .copied()
-            .filter(|&i| unknown_of[i as usize] != NOT_UNKNOWN)
-            .collect();
+        let cell_rows: Vec<u32> = {
+            let unknown_of = &self.unknown_of;
+            self.grid
+                .sorted()
+                .iter()
+                .copied()
+                .filter(|&i| unknown_of[i as usize] != NOT_UNKNOWN)
+                .collect()
+        };
 
         // Entries per row: its unknown neighbours at `0 < r < r_e` plus the
-        // diagonal. The fill applies exactly this test (no square root), and
-        // keeps an entry whose weight rounds to 0 at `r` within an ulp of
-        // `r_e`: a row counted longer than it is filled would leave column-0
-        // entries behind (out of bounds in the sweeps).
+        // diagonal, and its last column in cell order. The fill applies
+        // exactly this test (no square root), and keeps an entry whose weight
+        // rounds to 0 at `r` within an ulp of `r_e`: a row counted longer
+        // than it is filled would leave column-0 entries behind (out of
+        // bounds in the sweeps).
         let radius2 = lap.radius * lap.radius;
         let in_reach = |r2: f64| r2 > 0.0 && r2 < radius2;
-        let counts: Vec<usize> = row_particles
-            .par_iter()
-            .map(|&i| {
-                let i = i as usize;
-                let xi = p.position[i];
-                1 + list
-                    .of(i)
-                    .iter()
-                    .filter(|&&j| {
-                        unknown_of[j as usize] != NOT_UNKNOWN
+        let (counts, last_column): (Vec<usize>, Vec<u32>) = {
+            let unknown_of = &self.unknown_of;
+            cell_rows
+                .par_iter()
+                .map(|&i| {
+                    let i = i as usize;
+                    let xi = p.position[i];
+                    let mut count = 1;
+                    let mut last = unknown_of[i];
+                    for &j in list.of(i) {
+                        let col = unknown_of[j as usize];
+                        if col != NOT_UNKNOWN
                             && in_reach((p.position[j as usize] - xi).length_squared())
-                    })
-                    .count()
-            })
+                        {
+                            count += 1;
+                            last = last.max(col);
+                        }
+                    }
+                    (count, last)
+                })
+                .unzip()
+        };
+        self.order
+            .compute(&last_column, self.pool.current_num_threads());
+        let order = &self.order;
+        let new_of = order.new_of();
+        self.unknown_of.par_iter_mut().for_each(|u| {
+            if *u != NOT_UNKNOWN {
+                *u = new_of[*u as usize];
+            }
+        });
+        let unknown_of = &self.unknown_of;
+        // Particle of each row, in block order.
+        let row_particles: Vec<u32> = order
+            .order()
+            .iter()
+            .map(|&old| cell_rows[old as usize])
             .collect();
+
         let m = &mut self.matrix;
         m.row_offsets.clear();
         m.row_offsets.push(0);
         let mut total = 0;
-        for c in &counts {
-            total += c;
+        for &old in order.order() {
+            total += counts[old as usize];
             m.row_offsets.push(total);
         }
         m.columns.clear();
@@ -799,9 +832,9 @@ impl Simulation {
         let mut row_slices: Vec<(&mut [u32], &mut [f64])> = Vec::with_capacity(rows);
         let mut cols_rest = m.columns.as_mut_slice();
         let mut vals_rest = m.values.as_mut_slice();
-        for c in &counts {
-            let (ch, ct) = cols_rest.split_at_mut(*c);
-            let (vh, vt) = vals_rest.split_at_mut(*c);
+        for w in m.row_offsets.windows(2) {
+            let (ch, ct) = cols_rest.split_at_mut(w[1] - w[0]);
+            let (vh, vt) = vals_rest.split_at_mut(w[1] - w[0]);
             row_slices.push((ch, vh));
             cols_rest = ct;
             vals_rest = vt;
@@ -818,6 +851,20 @@ impl Simulation {
                 let mut diag = diagonal_shift;
                 let mut k = 0;
                 let mut diag_placed = false;
+                let mut place = |col: u32, value: f64, k: &mut usize| {
+                    if !diag_placed && col > row {
+                        *diag_pos = *k;
+                        cols[*k] = row;
+                        *k += 1;
+                        diag_placed = true;
+                    }
+                    cols[*k] = col;
+                    vals[*k] = value;
+                    *k += 1;
+                };
+                // Columns ascend in block order when the block-interior
+                // ones (in cell order) come before the separator ones.
+                let mut separators = false;
                 for &j in list.of(i) {
                     let ju = j as usize;
                     if !p.kind[ju].in_pressure_equation() {
@@ -831,15 +878,23 @@ impl Simulation {
                     diag += a;
                     let col = unknown_of[ju];
                     if col != NOT_UNKNOWN {
-                        if !diag_placed && col > row {
-                            *diag_pos = k;
-                            cols[k] = row;
-                            k += 1;
-                            diag_placed = true;
+                        if order.is_separator(col) {
+                            separators = true;
+                        } else {
+                            place(col, -a, &mut k);
                         }
-                        cols[k] = col;
-                        vals[k] = -a;
-                        k += 1;
+                    }
+                }
+                if separators {
+                    for &j in list.of(i) {
+                        let col = unknown_of[j as usize];
+                        if col == NOT_UNKNOWN || !order.is_separator(col) {
+                            continue;
+                        }
+                        let r2 = (p.position[j as usize] - xi).length_squared();
+                        if in_reach(r2) {
+                            place(col, -coefficient * weight(r2.sqrt(), lap.radius), &mut k);
+                        }
                     }
                 }
                 if !diag_placed {
