@@ -36,7 +36,8 @@ const TOLERANCE: f64 = 0.05;
 /// Largest level rise over the nominal level accepted, as a share of the depth.
 const LEVEL_RISE: f64 = 0.03;
 
-/// Measured 1.005 of ρ g A against the open water's level (0.954 with the
+/// Measured 0.990 of ρ g A against the open water's level (earlier builds 1.005
+/// and 0.997: round-off through the slow sloshing; 0.954 with the
 /// paper's plain gradient, `solver.gradient_correction = false`, half a
 /// percent inside the band). Before wall and wedge-surface particles got
 /// their own free-surface threshold (0.90 instead of 0.97), 2.3 % of the
