@@ -57,6 +57,12 @@ pub struct SolverLimits {
 /// range, then all separator rows, each group keeping the original order
 /// (a one-level nested dissection). No two ranges then couple directly.
 /// One block has no separator rows, and the order is the original one.
+///
+/// The separator rows are swept by one thread, and more cuts make more of
+/// them (on the ~6000-particle tank: 3% of the rows for 2 blocks, 23% for
+/// 8, 49% for 16), so the number of blocks is the one, up to the number
+/// asked for, whose sweep is modelled cheapest: `(n - s)/b + s` rows for
+/// `b` blocks and `s` separator rows.
 #[derive(Clone, Debug, Default)]
 pub struct BlockOrder {
     /// Original row of each new row.
@@ -68,12 +74,35 @@ pub struct BlockOrder {
 }
 
 impl BlockOrder {
-    /// The order for `blocks` blocks of a matrix whose row `i` (original
-    /// order) has its last column at `last_column[i]`.
-    pub fn compute(&mut self, last_column: &[u32], blocks: usize) {
+    /// The order for at most `max_blocks` blocks (see above) of a matrix
+    /// whose row `i` (original order) has its last column at
+    /// `last_column[i]`.
+    pub fn compute(&mut self, last_column: &[u32], max_blocks: usize) {
         let n = last_column.len();
-        let blocks = blocks.clamp(1, n.max(1));
-        let old_starts: Vec<usize> = (0..=blocks).map(|b| b * n / blocks).collect();
+        let max_blocks = max_blocks.clamp(1, n.max(1));
+        let starts_for =
+            |blocks: usize| -> Vec<usize> { (0..=blocks).map(|b| b * n / blocks).collect() };
+        let separators_for = |starts: &[usize]| -> usize {
+            starts
+                .windows(2)
+                .map(|w| {
+                    last_column[w[0]..w[1]]
+                        .iter()
+                        .filter(|&&c| c as usize >= w[1])
+                        .count()
+                })
+                .sum()
+        };
+        let mut blocks = 1;
+        let mut best = n as f64;
+        for b in 2..=max_blocks {
+            let s = separators_for(&starts_for(b));
+            let cost = (n - s) as f64 / b as f64 + s as f64;
+            if cost < best {
+                (blocks, best) = (b, cost);
+            }
+        }
+        let old_starts = starts_for(blocks);
         let separator = |row: usize| {
             let block = old_starts.partition_point(|&s| s <= row) - 1;
             last_column[row] as usize >= old_starts[block + 1]
@@ -82,6 +111,7 @@ impl BlockOrder {
         self.starts.clear();
         if blocks == 1 {
             self.order.extend(0..n as u32);
+            self.starts.extend([0, n]);
         } else {
             let mut separators = Vec::new();
             for b in 0..blocks {
@@ -97,19 +127,11 @@ impl BlockOrder {
             self.starts.push(self.order.len());
             self.order.extend(separators);
         }
-        if blocks == 1 {
-            self.starts.extend([0, n]);
-        }
         self.new_of.clear();
         self.new_of.resize(n, 0);
         for (new, &old) in self.order.iter().enumerate() {
             self.new_of[old as usize] = new as u32;
         }
-    }
-
-    /// Number of rows.
-    pub fn rows(&self) -> usize {
-        self.order.len()
     }
 
     /// First new row of each block, then the first separator row: what
@@ -680,11 +702,12 @@ mod tests {
             order.compute(&a.last_columns(), blocks);
             let m = a.renumbered(&order);
             let starts = order.starts();
-            assert_eq!(starts.len(), blocks + 1);
+            let chosen = starts.len() - 1;
+            assert!((1..=blocks).contains(&chosen));
             if blocks == 1 {
                 assert_eq!(starts, &[0, a.rows()]);
             }
-            let separators = starts[blocks];
+            let separators = starts[chosen];
             let block_of = |r: usize| starts.partition_point(|&s| s <= r) - 1;
             for r in 0..m.rows() {
                 let cols = &m.columns[m.row_offsets[r]..m.row_offsets[r + 1]];
@@ -709,6 +732,33 @@ mod tests {
             for (new, &old) in order.order().iter().enumerate() {
                 assert!((y_new[new] - y[old as usize]).abs() < 1e-12);
             }
+        }
+    }
+
+    #[test]
+    fn block_order_stops_cutting_when_the_separators_would_cost_more() {
+        // A 30×30 grid couples each row of 30 unknowns to the next: every
+        // cut makes 30 separator rows.
+        let a = grid_matrix(30);
+        let n = a.rows();
+        let cost = |order: &BlockOrder| {
+            let b = order.starts().len() - 1;
+            let s = n - order.starts()[b];
+            (n - s) as f64 / b as f64 + s as f64
+        };
+        let mut order = BlockOrder::default();
+        order.compute(&a.last_columns(), 2);
+        assert_eq!(order.starts().len() - 1, 2);
+        assert_eq!(n - order.starts()[2], 30);
+        order.compute(&a.last_columns(), 64);
+        let blocks = order.starts().len() - 1;
+        // (900 - 30 (b - 1)) / b + 30 (b - 1) is least at b = 6 (275 rows).
+        assert_eq!(blocks, 6, "{:?}", order.starts());
+        assert_eq!(cost(&order), 275.0);
+        for b in [1, 2, 4, 8, 16] {
+            let mut fewer = BlockOrder::default();
+            fewer.compute(&a.last_columns(), b);
+            assert!(cost(&fewer) >= cost(&order));
         }
     }
 
