@@ -363,26 +363,34 @@ impl Iccg {
             });
     }
 
-    /// `out = L̂⁻¹ w` with `L̂ = D̃ + L`, `w_i = input(i)`: the blocks'
-    /// forward sweeps in parallel, then the separator rows.
-    fn forward(&self, a: &SparseSymmetric, input: impl Fn(usize) -> f64 + Sync, out: &mut [f64]) {
-        let m = a;
-        let starts = &self.block_starts;
-        let separators = *starts.last().unwrap_or(&0);
-        let (head, tail) = out.split_at_mut(separators);
-        split_blocks(head, starts)
-            .into_par_iter()
-            .enumerate()
-            .for_each(|(b, ob)| {
-                let first = starts[b];
-                for i in first..starts[b + 1] {
-                    let r = m.row_offsets[i]..m.diagonal[i];
-                    let s = input(i) - row_dot(&m.values[r.clone()], &m.columns[r], ob, first);
-                    ob[i - first] = s * self.inverse_pivot[i];
-                }
-            });
+    /// Forward sweep over the rows `first..end` of one block, into `ob`
+    /// (that block's part of `out`): their lower entries lie in the block.
+    fn forward_block(
+        &self,
+        m: &SparseSymmetric,
+        (first, end): (usize, usize),
+        input: impl Fn(usize) -> f64,
+        ob: &mut [f64],
+    ) {
+        for i in first..end {
+            let r = m.row_offsets[i]..m.diagonal[i];
+            let s = input(i) - row_dot(&m.values[r.clone()], &m.columns[r], ob, first);
+            ob[i - first] = s * self.inverse_pivot[i];
+        }
+    }
+
+    /// Forward sweep over the separator rows (from `head.len()` on), after
+    /// the blocks: their lower entries are block rows (`head`, done) and
+    /// earlier separator rows (`tail`).
+    fn forward_separators(
+        &self,
+        m: &SparseSymmetric,
+        input: impl Fn(usize) -> f64,
+        head: &[f64],
+        tail: &mut [f64],
+    ) {
+        let separators = head.len();
         for i in separators..m.rows() {
-            // Lower entries: block rows (done) and earlier separator rows.
             let r = m.row_offsets[i]..m.diagonal[i];
             let split =
                 r.start + m.columns[r.clone()].partition_point(|&c| (c as usize) < separators);
@@ -403,48 +411,120 @@ impl Iccg {
         }
     }
 
-    /// `out = Û⁻¹ w` with `Û = D̃ + U`, `w_i = input(i)`: the separator rows
-    /// backwards, then the blocks' backward sweeps in parallel.
-    fn backward(&self, a: &SparseSymmetric, input: impl Fn(usize) -> f64 + Sync, out: &mut [f64]) {
-        let m = a;
-        let starts = &self.block_starts;
-        let n = m.rows();
-        let separators = *starts.last().unwrap_or(&0);
-        let (head, tail) = out.split_at_mut(separators);
-        for i in (separators..n).rev() {
-            // Upper entries of a separator row are later separator rows.
+    /// Backward sweep over the separator rows (`separators..n`), before the
+    /// blocks: their upper entries are later separator rows.
+    fn backward_separators(
+        &self,
+        m: &SparseSymmetric,
+        input: impl Fn(usize) -> f64,
+        separators: usize,
+        tail: &mut [f64],
+    ) {
+        for i in (separators..m.rows()).rev() {
             let r = m.diagonal[i] + 1..m.row_offsets[i + 1];
             let s = input(i) - row_dot(&m.values[r.clone()], &m.columns[r], tail, separators);
             tail[i - separators] = s * self.inverse_pivot[i];
         }
-        let tail: &[f64] = tail;
-        split_blocks(head, starts)
+    }
+
+    /// Backward sweep over the rows `first..end` of one block, into `ob`:
+    /// their upper entries are later rows of the block, then separator rows
+    /// (`tail`, done).
+    fn backward_block(
+        &self,
+        m: &SparseSymmetric,
+        (first, end): (usize, usize),
+        input: impl Fn(usize) -> f64,
+        ob: &mut [f64],
+        tail: &[f64],
+    ) {
+        let separators = *self.block_starts.last().unwrap_or(&0);
+        for i in (first..end).rev() {
+            let r = m.diagonal[i] + 1..m.row_offsets[i + 1];
+            let split = self.upper_split[i];
+            let mut s = input(i)
+                - row_dot(
+                    &m.values[r.start..split],
+                    &m.columns[r.start..split],
+                    ob,
+                    first,
+                );
+            if split < r.end {
+                s -= row_dot(
+                    &m.values[split..r.end],
+                    &m.columns[split..r.end],
+                    tail,
+                    separators,
+                );
+            }
+            ob[i - first] = s * self.inverse_pivot[i];
+        }
+    }
+
+    /// The rows of block `b`.
+    fn block(&self, b: usize) -> (usize, usize) {
+        (self.block_starts[b], self.block_starts[b + 1])
+    }
+
+    /// `out = L̂⁻¹ w` with `L̂ = D̃ + L`, `w_i = input(i)`: the blocks'
+    /// forward sweeps in parallel, then the separator rows.
+    fn forward(&self, m: &SparseSymmetric, input: impl Fn(usize) -> f64 + Sync, out: &mut [f64]) {
+        let separators = *self.block_starts.last().unwrap_or(&0);
+        let (head, tail) = out.split_at_mut(separators);
+        split_blocks(head, &self.block_starts)
             .into_par_iter()
             .enumerate()
-            .for_each(|(b, ob)| {
-                let first = starts[b];
-                for i in (first..starts[b + 1]).rev() {
-                    // Upper entries: later rows of the block, then separator rows.
-                    let r = m.diagonal[i] + 1..m.row_offsets[i + 1];
-                    let split = self.upper_split[i];
-                    let mut s = input(i)
-                        - row_dot(
-                            &m.values[r.start..split],
-                            &m.columns[r.start..split],
-                            ob,
-                            first,
-                        );
-                    if split < r.end {
-                        s -= row_dot(
-                            &m.values[split..r.end],
-                            &m.columns[split..r.end],
-                            tail,
-                            separators,
-                        );
-                    }
-                    ob[i - first] = s * self.inverse_pivot[i];
-                }
+            .for_each(|(b, ob)| self.forward_block(m, self.block(b), &input, ob));
+        self.forward_separators(m, &input, head, tail);
+    }
+
+    /// `out = Û⁻¹ w` with `Û = D̃ + U`, `w_i = input(i)`: the separator rows
+    /// backwards, then the blocks' backward sweeps in parallel.
+    fn backward(&self, m: &SparseSymmetric, input: impl Fn(usize) -> f64 + Sync, out: &mut [f64]) {
+        let separators = *self.block_starts.last().unwrap_or(&0);
+        let (head, tail) = out.split_at_mut(separators);
+        self.backward_separators(m, &input, separators, tail);
+        let tail: &[f64] = tail;
+        split_blocks(head, &self.block_starts)
+            .into_par_iter()
+            .enumerate()
+            .for_each(|(b, ob)| self.backward_block(m, self.block(b), &input, ob, tail));
+    }
+
+    /// `t = Û⁻¹ D̃^½ v`, then `out = L̂⁻¹ (D̃^½ v + (D - 2D̃) t)`: what
+    /// [`Self::backward`] then [`Self::forward`] compute, with the same
+    /// arithmetic, but a block's forward sweep needs only its own rows of
+    /// `t`, so each block does both sweeps in one parallel task: one
+    /// fork-join per product instead of two.
+    fn sweep_both(&self, m: &SparseSymmetric, v: &[f64], t: &mut [f64], out: &mut [f64]) {
+        let separators = *self.block_starts.last().unwrap_or(&0);
+        let (sqrt_pivot, excess) = (&self.sqrt_pivot, &self.diagonal_excess);
+        let scaled = |i: usize| sqrt_pivot[i] * v[i];
+        let (t_head, t_tail) = t.split_at_mut(separators);
+        self.backward_separators(m, scaled, separators, t_tail);
+        let t_tail: &[f64] = t_tail;
+        let (o_head, o_tail) = out.split_at_mut(separators);
+        split_blocks(t_head, &self.block_starts)
+            .into_par_iter()
+            .zip(split_blocks(o_head, &self.block_starts))
+            .enumerate()
+            .for_each(|(b, (tb, ob))| {
+                let (first, end) = self.block(b);
+                self.backward_block(m, (first, end), scaled, tb, t_tail);
+                let tb: &[f64] = tb;
+                self.forward_block(
+                    m,
+                    (first, end),
+                    |i| scaled(i) + excess[i] * tb[i - first],
+                    ob,
+                );
             });
+        self.forward_separators(
+            m,
+            |i| scaled(i) + excess[i] * t_tail[i - separators],
+            o_head,
+            o_tail,
+        );
     }
 
     /// `Â v = D̃^½ L̂⁻¹ A Û⁻¹ D̃^½ v` by Eisenstat's trick: with
@@ -454,16 +534,7 @@ impl Iccg {
     fn apply_transformed(&mut self, a: &SparseSymmetric) -> f64 {
         let mut scratch = std::mem::take(&mut self.scratch);
         let mut product = std::mem::take(&mut self.product);
-        {
-            let v = &self.direction;
-            self.backward(a, |i| self.sqrt_pivot[i] * v[i], &mut scratch);
-            let t = &scratch;
-            self.forward(
-                a,
-                |i| self.sqrt_pivot[i] * v[i] + self.diagonal_excess[i] * t[i],
-                &mut product,
-            );
-        }
+        self.sweep_both(a, &self.direction, &mut scratch, &mut product);
         let v = &self.direction;
         let t = &scratch;
         let sqrt_pivot = &self.sqrt_pivot;
