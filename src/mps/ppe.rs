@@ -226,14 +226,13 @@ pub struct SolveReport {
 /// dropped: the preconditioner stays a full DIC of the reordered matrix.
 #[derive(Clone, Debug, Default)]
 pub struct Iccg {
-    /// Per row, where its upper entries in separator
-    /// columns begin (the backward sweep's split between its own block and
-    /// the separator rows).
+    /// Per row, where its upper entries in separator columns begin (the
+    /// backward sweep's split between its own block and the separator rows).
     upper_split: Vec<usize>,
     /// First row of each parallel block; the last entry is the first
     /// separator row.
     block_starts: Vec<usize>,
-    /// DIC pivots `d̃_i` (new order, as every vector below).
+    /// DIC pivots `d̃_i` (in the matrix's row order, as every vector below).
     pivot: Vec<f64>,
     /// `1 / d̃_i`.
     inverse_pivot: Vec<f64>,
@@ -305,6 +304,14 @@ impl Iccg {
     /// `M = (D̃ + L) D̃⁻¹ (D̃ + U)` with `d̃_i = a_ii - Σ_{k<i} a_ik² / d̃_k`.
     /// Rows whose pivot would not be positive fall back to `d̃_i = a_ii`.
     fn factorise(&mut self, a: &SparseSymmetric, block_starts: &[usize]) {
+        debug_assert!(
+            block_starts.len() >= 2
+                && block_starts[0] == 0
+                && block_starts.windows(2).all(|w| w[0] <= w[1])
+                && *block_starts.last().unwrap() <= a.rows(),
+            "block starts {block_starts:?} for {} rows",
+            a.rows()
+        );
         self.block_starts.clear();
         self.block_starts.extend_from_slice(block_starts);
         self.compute_pivots(a);
