@@ -682,8 +682,7 @@ impl Iccg {
             // x = Û⁻¹ D̃^½ x̂, and the true relative residual.
             let transformed = &self.transformed;
             self.backward(a, |i| self.sqrt_pivot[i] * transformed[i], &mut x_new);
-            let m = a;
-            m.multiply(&x_new, &mut self.scratch);
+            a.multiply(&x_new, &mut self.scratch);
             let true_rr: f64 = dot_residual(&self.b, &self.scratch);
             let relative = true_rr.sqrt() / b_norm;
             let stalled = rr == 0.0 || target < 1e-3 * limits.tolerance;
