@@ -102,31 +102,24 @@ impl BlockOrder {
                 (blocks, best) = (b, cost);
             }
         }
+        // One block has no separator rows (no column reaches n): the
+        // original order.
         let old_starts = starts_for(blocks);
-        let separator = |row: usize| {
-            let block = old_starts.partition_point(|&s| s <= row) - 1;
-            last_column[row] as usize >= old_starts[block + 1]
-        };
+        let mut separators = Vec::new();
         self.order.clear();
         self.starts.clear();
-        if blocks == 1 {
-            self.order.extend(0..n as u32);
-            self.starts.extend([0, n]);
-        } else {
-            let mut separators = Vec::new();
-            for b in 0..blocks {
-                self.starts.push(self.order.len());
-                for row in old_starts[b]..old_starts[b + 1] {
-                    if separator(row) {
-                        separators.push(row as u32);
-                    } else {
-                        self.order.push(row as u32);
-                    }
+        for w in old_starts.windows(2) {
+            self.starts.push(self.order.len());
+            for (row, &last) in (w[0]..w[1]).zip(&last_column[w[0]..w[1]]) {
+                if last as usize >= w[1] {
+                    separators.push(row as u32);
+                } else {
+                    self.order.push(row as u32);
                 }
             }
-            self.starts.push(self.order.len());
-            self.order.extend(separators);
         }
+        self.starts.push(self.order.len());
+        self.order.extend(separators);
         self.new_of.clear();
         self.new_of.resize(n, 0);
         for (new, &old) in self.order.iter().enumerate() {
@@ -153,53 +146,6 @@ impl BlockOrder {
     /// Whether new row `row` is a separator row.
     pub fn is_separator(&self, row: u32) -> bool {
         row as usize >= *self.starts.last().unwrap_or(&0)
-    }
-}
-
-impl SparseSymmetric {
-    /// The last column of each row.
-    pub fn last_columns(&self) -> Vec<u32> {
-        (0..self.rows())
-            .map(|i| self.columns[self.row_offsets[i + 1] - 1])
-            .collect()
-    }
-
-    /// This matrix with rows and columns in `order`'s new order. Within each
-    /// group (block interiors, then separators) the original order is kept,
-    /// so a row's columns stay ascending when its interior columns are put
-    /// before its separator columns.
-    pub fn renumbered(&self, order: &BlockOrder) -> SparseSymmetric {
-        let n = self.rows();
-        let mut m = SparseSymmetric::default();
-        m.row_offsets.push(0);
-        for &old in order.order() {
-            let old = old as usize;
-            let len = self.row_offsets[old + 1] - self.row_offsets[old];
-            m.row_offsets.push(m.row_offsets.last().unwrap() + len);
-        }
-        let total = *m.row_offsets.last().unwrap();
-        m.columns.resize(total, 0);
-        m.values.resize(total, 0.0);
-        m.diagonal.resize(n, 0);
-        let new_of = order.new_of();
-        for (new, &old) in order.order().iter().enumerate() {
-            let old = old as usize;
-            let mut k = m.row_offsets[new];
-            for pass_separators in [false, true] {
-                for e in self.row_offsets[old]..self.row_offsets[old + 1] {
-                    let c = new_of[self.columns[e] as usize];
-                    if order.is_separator(c) == pass_separators {
-                        m.columns[k] = c;
-                        m.values[k] = self.values[e];
-                        if c as usize == new {
-                            m.diagonal[new] = k;
-                        }
-                        k += 1;
-                    }
-                }
-            }
-        }
-        m
     }
 }
 
@@ -750,6 +696,51 @@ mod tests {
         a
     }
 
+    /// The last column of each row.
+    fn last_columns(a: &SparseSymmetric) -> Vec<u32> {
+        (0..a.rows())
+            .map(|i| a.columns[a.row_offsets[i + 1] - 1])
+            .collect()
+    }
+
+    /// This matrix with rows and columns in `order`'s new order. Within each
+    /// group (block interiors, then separators) the original order is kept,
+    /// so a row's columns stay ascending when its interior columns are put
+    /// before its separator columns.
+    fn renumbered(a: &SparseSymmetric, order: &BlockOrder) -> SparseSymmetric {
+        let n = a.rows();
+        let mut m = SparseSymmetric::default();
+        m.row_offsets.push(0);
+        for &old in order.order() {
+            let old = old as usize;
+            let len = a.row_offsets[old + 1] - a.row_offsets[old];
+            m.row_offsets.push(m.row_offsets.last().unwrap() + len);
+        }
+        let total = *m.row_offsets.last().unwrap();
+        m.columns.resize(total, 0);
+        m.values.resize(total, 0.0);
+        m.diagonal.resize(n, 0);
+        let new_of = order.new_of();
+        for (new, &old) in order.order().iter().enumerate() {
+            let old = old as usize;
+            let mut k = m.row_offsets[new];
+            for pass_separators in [false, true] {
+                for e in a.row_offsets[old]..a.row_offsets[old + 1] {
+                    let c = new_of[a.columns[e] as usize];
+                    if order.is_separator(c) == pass_separators {
+                        m.columns[k] = c;
+                        m.values[k] = a.values[e];
+                        if c as usize == new {
+                            m.diagonal[new] = k;
+                        }
+                        k += 1;
+                    }
+                }
+            }
+        }
+        m
+    }
+
     /// Solves `a x = b` (rows in their original order) with `blocks`
     /// parallel blocks: reordered, solved, and `x` put back.
     fn solve_in_blocks(
@@ -760,8 +751,8 @@ mod tests {
         blocks: usize,
     ) -> SolveReport {
         let mut order = BlockOrder::default();
-        order.compute(&a.last_columns(), blocks);
-        let m = a.renumbered(&order);
+        order.compute(&last_columns(a), blocks);
+        let m = renumbered(a, &order);
         let b_new: Vec<f64> = order.order().iter().map(|&o| b[o as usize]).collect();
         let mut x_new: Vec<f64> = order.order().iter().map(|&o| x[o as usize]).collect();
         let report = Iccg::default().solve(&m, order.starts(), &b_new, &mut x_new, limits);
@@ -776,8 +767,8 @@ mod tests {
         let a = grid_matrix(30);
         for blocks in [1, 2, 3, 7] {
             let mut order = BlockOrder::default();
-            order.compute(&a.last_columns(), blocks);
-            let m = a.renumbered(&order);
+            order.compute(&last_columns(&a), blocks);
+            let m = renumbered(&a, &order);
             let starts = order.starts();
             let chosen = starts.len() - 1;
             assert!((1..=blocks).contains(&chosen));
@@ -824,17 +815,17 @@ mod tests {
             (n - s) as f64 / b as f64 + s as f64
         };
         let mut order = BlockOrder::default();
-        order.compute(&a.last_columns(), 2);
+        order.compute(&last_columns(&a), 2);
         assert_eq!(order.starts().len() - 1, 2);
         assert_eq!(n - order.starts()[2], 30);
-        order.compute(&a.last_columns(), 64);
+        order.compute(&last_columns(&a), 64);
         let blocks = order.starts().len() - 1;
         // (900 - 30 (b - 1)) / b + 30 (b - 1) is least at b = 6 (275 rows).
         assert_eq!(blocks, 6, "{:?}", order.starts());
         assert_eq!(cost(&order), 275.0);
         for b in [1, 2, 4, 8, 16] {
             let mut fewer = BlockOrder::default();
-            fewer.compute(&a.last_columns(), b);
+            fewer.compute(&last_columns(&a), b);
             assert!(cost(&fewer) >= cost(&order));
         }
     }
