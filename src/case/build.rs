@@ -5,8 +5,7 @@ use glam::DVec2;
 use super::{CaseError, CaseFile, MotionType, ProbeType};
 use crate::mps::probes::{Probe, ProbeKind};
 use crate::mps::{
-    Aabb, BodyMotion, FluidProperties, ParticleKind, Particles, RigidBody, SimulationSetup,
-    SolverSettings, Wedge,
+    Aabb, BodyMotion, FluidProperties, ParticleKind, Particles, RigidBody, SimulationSetup, Wedge,
 };
 
 /// A case turned into particles and probes, ready to simulate.
@@ -201,27 +200,7 @@ pub fn build_scene(case: &CaseFile, file: &str) -> Result<Scene, CaseError> {
         });
     }
 
-    let settings = SolverSettings {
-        courant: s.courant,
-        max_dt: s.max_dt,
-        radius_number_density: s.radius_number_density,
-        radius_laplacian: s.radius_laplacian,
-        surface_threshold: s.surface_threshold,
-        solid_surface_threshold: s.solid_surface_threshold,
-        ppe_tolerance: s.ppe_tolerance,
-        ppe_min_iterations: s.ppe_min_iterations,
-        ppe_max_iterations: s.ppe_max_iterations,
-        ppe_failure_residual: s.ppe_failure_residual,
-        collision_distance: s.collision_distance,
-        restitution: s.restitution,
-        compressibility: s.compressibility,
-        source_relaxation: s.source_relaxation,
-        clamp_negative_pressure: s.clamp_negative_pressure,
-        gradient_correction: s.gradient_correction,
-        gradient_correction_min_fill: s.gradient_correction_min_fill,
-        remove_escaped_fluid: s.remove_escaped_fluid,
-        threads: s.threads,
-    };
+    let settings = *s;
     let fluid = FluidProperties {
         density: case.fluid.density,
         kinematic_viscosity: case.fluid.kinematic_viscosity,
@@ -230,7 +209,6 @@ pub fn build_scene(case: &CaseFile, file: &str) -> Result<Scene, CaseError> {
     Ok(Scene {
         case: case.clone(),
         setup: SimulationSetup {
-            l0,
             fluid,
             settings,
             particles,
@@ -264,7 +242,7 @@ mod tests {
         let case = CaseFile::parse(text, "hydrostatic", &[]).expect("case");
         let scene = build_scene(&case, "hydrostatic").expect("scene");
         let setup = &scene.setup;
-        let l0 = setup.l0;
+        let l0 = setup.settings.l0;
         let constants = KernelConstants::new(l0, 2.1 * l0, 4.0 * l0);
         let radius = constants.laplacian.radius;
         let positions = &setup.particles.position;

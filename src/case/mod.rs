@@ -147,79 +147,9 @@ impl Default for FluidSection {
     }
 }
 
-/// `[solver]`: `l0` and the method's settings (defaults: the paper's Table 1).
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct SolverSection {
-    /// Initial particle spacing `l0`, m.
-    pub l0: f64,
-    /// Courant number, `Δt ≤ C l0/u_max`.
-    pub courant: f64,
-    /// Largest time step, s.
-    pub max_dt: f64,
-    /// Radius for number density and gradient, in `l0`.
-    pub radius_number_density: f64,
-    /// Radius for the Laplacian, in `l0`.
-    pub radius_laplacian: f64,
-    /// Free-surface (Dirichlet) threshold β.
-    pub surface_threshold: f64,
-    /// Free-surface threshold of wall and wedge-surface particles.
-    pub solid_surface_threshold: f64,
-    /// Pressure-solve relative residual tolerance.
-    pub ppe_tolerance: f64,
-    /// Pressure-solve iterations at least.
-    pub ppe_min_iterations: usize,
-    /// Pressure-solve iterations at most.
-    pub ppe_max_iterations: usize,
-    /// Relative residual above which a step fails.
-    pub ppe_failure_residual: f64,
-    /// Collision distance, in `l0`.
-    pub collision_distance: f64,
-    /// Collision restitution coefficient.
-    pub restitution: f64,
-    /// Artificial compressibility, 1/Pa.
-    pub compressibility: f64,
-    /// Source-term relaxation factor.
-    pub source_relaxation: f64,
-    /// Clamp negative pressures to zero.
-    pub clamp_negative_pressure: bool,
-    /// Corrective-matrix pressure gradient for interior particles.
-    pub gradient_correction: bool,
-    /// Neighbourhood fill from which the gradient correction applies.
-    pub gradient_correction_min_fill: f64,
-    /// Delete fluid particles that leave the domain instead of failing.
-    pub remove_escaped_fluid: bool,
-    /// Solver threads, 0 for all cores.
-    pub threads: usize,
-}
-
-impl Default for SolverSection {
-    fn default() -> Self {
-        let s = crate::mps::SolverSettings::default();
-        Self {
-            l0: 0.01,
-            courant: s.courant,
-            max_dt: s.max_dt,
-            radius_number_density: s.radius_number_density,
-            radius_laplacian: s.radius_laplacian,
-            surface_threshold: s.surface_threshold,
-            solid_surface_threshold: s.solid_surface_threshold,
-            ppe_tolerance: s.ppe_tolerance,
-            ppe_min_iterations: s.ppe_min_iterations,
-            ppe_max_iterations: s.ppe_max_iterations,
-            ppe_failure_residual: s.ppe_failure_residual,
-            collision_distance: s.collision_distance,
-            restitution: s.restitution,
-            compressibility: s.compressibility,
-            source_relaxation: s.source_relaxation,
-            clamp_negative_pressure: s.clamp_negative_pressure,
-            gradient_correction: s.gradient_correction,
-            gradient_correction_min_fill: s.gradient_correction_min_fill,
-            remove_escaped_fluid: s.remove_escaped_fluid,
-            threads: s.threads,
-        }
-    }
-}
+/// `[solver]`: `l0` and the method's settings, the solver's own struct
+/// (one copy of each setting; defaults and units in its field docs).
+pub type SolverSection = crate::mps::SolverSettings;
 
 /// `[tank]`: inner bottom-left corner at the origin, open top.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -330,11 +260,23 @@ pub struct WedgeSection {
 }
 
 /// `[output]`.
-#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct OutputSection {
     /// Interval between VTK particle snapshots, s (0: none).
     pub vtk_interval: f64,
+    /// Width of the centred moving mean behind the noise figures of
+    /// `summary.json` and the panel's smoothed plots, s.
+    pub noise_window: f64,
+}
+
+impl Default for OutputSection {
+    fn default() -> Self {
+        Self {
+            vtk_interval: 0.0,
+            noise_window: 2e-3,
+        }
+    }
 }
 
 impl CaseFile {
@@ -493,10 +435,22 @@ impl CaseFile {
             Bound::AtMost(1.0),
         )?;
         v.range(
-            "solver.compressibility",
-            s.compressibility,
+            "solver.sound_speed",
+            s.sound_speed,
             Bound::AtLeast(0.0),
-            Bound::AtMost(1e-6),
+            Bound::AtMost(1e4),
+        )?;
+        v.range(
+            "solver.mixed_source_weight",
+            s.mixed_source_weight,
+            Bound::AtLeast(0.0),
+            Bound::AtMost(1.0),
+        )?;
+        v.range(
+            "solver.surface_centroid_offset",
+            s.surface_centroid_offset,
+            Bound::Above(0.0),
+            Bound::AtMost(1.0),
         )?;
         v.range(
             "solver.source_relaxation",
@@ -697,6 +651,12 @@ impl CaseFile {
             self.output.vtk_interval,
             Bound::AtLeast(0.0),
             Bound::AtMost(1000.0),
+        )?;
+        v.range(
+            "output.noise_window",
+            self.output.noise_window,
+            Bound::Above(0.0),
+            Bound::AtMost(self.case.end_time).of("case.end_time"),
         )?;
         Ok(())
     }

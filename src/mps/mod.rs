@@ -4,19 +4,24 @@
 //! (`number_density`, `n0`, `lambda`, `re`, `l0`, `beta`, `ppe`).
 
 pub mod body;
+pub mod explicit;
 pub mod kernel;
 pub mod neighbours;
 pub mod operators;
 pub mod particles;
 pub mod ppe;
+pub mod pressure_equation;
 pub mod probes;
+pub mod projection;
+pub mod settings;
 pub mod simulation;
+pub mod surface;
 
 pub use body::{BodyMotion, BodyShape, RigidBody, Wedge};
 pub use kernel::{KernelConstants, LatticeConstants, weight};
 pub use neighbours::{Aabb, CellGrid, NeighbourList};
 pub use particles::{ParticleKind, Particles, PressureCondition};
+pub use settings::{LaplacianModel, PressureSource, SolverSettings, SurfaceDetection};
 pub use simulation::{
-    FluidProperties, LiveSettings, PhaseTimes, SimError, Simulation, SimulationSetup,
-    SolverSettings, StepStats,
+    FluidProperties, LiveSettings, PhaseTimes, SimError, Simulation, SimulationSetup, StepStats,
 };

@@ -167,6 +167,90 @@ pub fn laplacian_at(
     sum * (2.0 * DIMENSION / (constants.lambda * constants.n0))
 }
 
+/// Coefficient `a_ij` of `(φ_j - φ_i)` in the higher-order Laplacian (HL,
+/// Khayyer & Gotoh 2010, 2D): `(1/n0) (∂²w/∂r² - (1/r) ∂w/∂r)` for
+/// `w = r_e/r - 1`, that is `3 r_e/(n0 r³)`, for `0 < r < r_e` (m⁻²).
+#[inline]
+pub fn higher_order_laplacian_coefficient(distance: f64, constants: &LatticeConstants) -> f64 {
+    if distance > 0.0 && distance < constants.radius {
+        3.0 * constants.radius / (constants.n0 * distance * distance * distance)
+    } else {
+        0.0
+    }
+}
+
+/// Coefficient `a_ij` of `(φ_j - φ_i)` in the standard Laplacian (Eq. 10):
+/// `(2d/(λ n0)) w(r)` (m⁻²).
+#[inline]
+pub fn standard_laplacian_coefficient(distance: f64, constants: &LatticeConstants) -> f64 {
+    2.0 * DIMENSION / (constants.lambda * constants.n0) * weight(distance, constants.radius)
+}
+
+/// Rate of change of the number density and the velocity divergence of one
+/// particle, over the neighbours where `counts(j)`, with `r_ij = r_j - r_i`
+/// and `u_ij = u_j - u_i`:
+/// - `Dn_i/Dt = Σ_j (∂w/∂r) (r_ij·u_ij)/|r_ij| = -Σ_j r_e (r_ij·u_ij)/|r_ij|³`
+///   (Khayyer & Gotoh 2009, the analytic time derivative of Eq. 9), 1/s;
+/// - `<∇·u>_i = (d/n0) Σ_j (u_ij·r_ij) w(|r_ij|)/|r_ij|²` (the MPS
+///   divergence model, Eq. 8's form), 1/s.
+pub fn density_rate_and_divergence(
+    i: usize,
+    positions: &[DVec2],
+    velocities: &[DVec2],
+    neighbours: &NeighbourList,
+    constants: &LatticeConstants,
+    counts: impl Fn(usize) -> bool,
+) -> (f64, f64) {
+    let (xi, vi) = (positions[i], velocities[i]);
+    let radius2 = constants.radius * constants.radius;
+    let (mut rate, mut divergence) = (0.0, 0.0);
+    for &j in neighbours.of(i) {
+        let j = j as usize;
+        if !counts(j) {
+            continue;
+        }
+        let r = positions[j] - xi;
+        let r2 = r.length_squared();
+        if r2 >= radius2 || r2 == 0.0 {
+            continue;
+        }
+        let distance = r2.sqrt();
+        let approach = r.dot(velocities[j] - vi);
+        rate -= constants.radius * approach / (r2 * distance);
+        divergence += approach * weight(distance, constants.radius) / r2;
+    }
+    (rate, divergence * DIMENSION / constants.n0)
+}
+
+/// Offset of the weighted neighbour centroid from particle `i`,
+/// `Σ_j w(|r_ij|) r_ij / n_i` (m), over the neighbours within the radius of
+/// `constants` (Xu & Jin 2016's particle-centroid deviation; `n_i` the
+/// particle's number density at that radius). Near zero inside the fluid
+/// however disordered; about `0.3-0.5 l0` on a free surface.
+pub fn centroid_offset(
+    i: usize,
+    positions: &[DVec2],
+    number_density: f64,
+    neighbours: &NeighbourList,
+    constants: &LatticeConstants,
+) -> DVec2 {
+    let xi = positions[i];
+    let radius2 = constants.radius * constants.radius;
+    let mut sum = DVec2::ZERO;
+    for &j in neighbours.of(i) {
+        let r = positions[j as usize] - xi;
+        let r2 = r.length_squared();
+        if r2 < radius2 {
+            sum += r * weight(r2.sqrt(), constants.radius);
+        }
+    }
+    if number_density > 0.0 {
+        sum / number_density
+    } else {
+        DVec2::ZERO
+    }
+}
+
 /// Eq. 10 applied to a vector field (each component), for the viscous term.
 pub fn vector_laplacian_at(
     i: usize,

@@ -869,7 +869,7 @@ mod tests {
                 min_iterations: 0,
                 max_iterations: 500,
             };
-            let report = solve_in_blocks(&a, &b, &mut x, limits, 1);
+            let report = solve_in_blocks(&a, &b, &mut x, limits, blocks);
             assert!(report.converged, "{blocks} blocks: {report:?}");
             let err = x
                 .iter()
@@ -897,7 +897,7 @@ mod tests {
                 min_iterations: 0,
                 max_iterations: 500,
             };
-            let report = solve_in_blocks(&a, &b, &mut x, limits, 1);
+            let report = solve_in_blocks(&a, &b, &mut x, limits, blocks);
             assert!(report.converged, "{blocks} blocks: {report:?}");
             report.iterations
         };

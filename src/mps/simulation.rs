@@ -4,16 +4,16 @@ use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use glam::DVec2;
-use rayon::prelude::*;
 
 use super::body::{BodyMotion, RigidBody};
-use super::kernel::{KernelConstants, weight};
+use super::kernel::KernelConstants;
 use super::neighbours::{Aabb, CellGrid, NeighbourList};
-use super::operators::{
-    DIMENSION, corrected_gradient_with_reference, number_density, vector_laplacian_at,
-};
-use super::particles::{ParticleKind, Particles, PressureCondition};
-use super::ppe::{BlockOrder, Iccg, SolveReport, SolverLimits, SparseSymmetric};
+use super::operators::number_density;
+use super::particles::{ParticleKind, Particles};
+use super::ppe::{Iccg, SolveReport, SolverLimits};
+use super::pressure_equation::{self, EquationInput, PressureEquation};
+use super::settings::SolverSettings;
+use super::{explicit, projection, surface};
 
 /// Physical properties of the fluid and the field it sits in.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -24,86 +24,6 @@ pub struct FluidProperties {
     pub kinematic_viscosity: f64,
     /// Gravitational acceleration, m/s² (vector; usually `(0, -9.81)`).
     pub gravity: DVec2,
-}
-
-/// Numerical settings of the method, with the paper's Table 1 as defaults.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct SolverSettings {
-    /// Courant number `C`: `Δt ≤ C l0 / u_max`.
-    pub courant: f64,
-    /// Largest time step, s.
-    pub max_dt: f64,
-    /// Interaction radius for number density and gradient, in units of `l0`.
-    pub radius_number_density: f64,
-    /// Interaction radius for the Laplacian, in units of `l0`.
-    pub radius_laplacian: f64,
-    /// Free-surface (Dirichlet) threshold β: a fluid particle with `n* < β n0` has `P = 0`.
-    pub surface_threshold: f64,
-    /// The same threshold for wall and body-surface particles. Their solid
-    /// side is always full, so water standing a little off the wall lowers
-    /// their `n*` by a few percent without exposing them to air; with the
-    /// fluid's β such wetted particles got `P = 0` (2.3 % of a fixed wedge's
-    /// submerged surface particles).
-    pub solid_surface_threshold: f64,
-    /// Relative residual at which the pressure solve has converged.
-    pub ppe_tolerance: f64,
-    /// Pressure-solve iterations always done.
-    pub ppe_min_iterations: usize,
-    /// Pressure-solve iterations at most.
-    pub ppe_max_iterations: usize,
-    /// A step whose final relative residual is above this fails (the solve diverged).
-    pub ppe_failure_residual: f64,
-    /// Particles closer than this (units of `l0`) that approach each other collide.
-    pub collision_distance: f64,
-    /// Restitution coefficient of the collision model.
-    pub restitution: f64,
-    /// Artificial compressibility added to the pressure equation's diagonal, 1/Pa
-    /// (Koshizuka's sample code: 0.45e-9; the paper: 0).
-    pub compressibility: f64,
-    /// Factor on the source term of the pressure equation (Koshizuka's sample code: 0.2; the paper: 1).
-    pub source_relaxation: f64,
-    /// Clamp negative pressures to zero after the solve.
-    pub clamp_negative_pressure: bool,
-    /// Fluid particles that leave the domain are deleted and counted
-    /// ([`Simulation::removed_fluid`]) instead of failing the run; solid
-    /// particles leaving it still fail.
-    pub remove_escaped_fluid: bool,
-    /// Pressure gradient with the first-order corrective matrix
-    /// ([`corrected_gradient_with_reference`]) for interior fluid particles
-    /// whose neighbourhood is nearly full; false: the paper's plain
-    /// stabilised form everywhere.
-    pub gradient_correction: bool,
-    /// Fill (determinant of the neighbourhood matrix over the lattice's) from
-    /// which the correction applies; below it the plain form is kept.
-    pub gradient_correction_min_fill: f64,
-    /// Solver threads (0: as many as the machine has).
-    pub threads: usize,
-}
-
-impl Default for SolverSettings {
-    fn default() -> Self {
-        Self {
-            courant: 0.2,
-            max_dt: 1e-3,
-            radius_number_density: 2.1,
-            radius_laplacian: 4.0,
-            surface_threshold: 0.97,
-            solid_surface_threshold: 0.90,
-            ppe_tolerance: 1e-6,
-            ppe_min_iterations: 10,
-            ppe_max_iterations: 100,
-            ppe_failure_residual: 1e-2,
-            collision_distance: 0.5,
-            restitution: 0.2,
-            compressibility: 0.45e-9,
-            source_relaxation: 0.2,
-            clamp_negative_pressure: true,
-            gradient_correction: true,
-            gradient_correction_min_fill: 0.9,
-            remove_escaped_fluid: false,
-            threads: 0,
-        }
-    }
 }
 
 /// The part of [`SolverSettings`] that may change between two steps.
@@ -124,11 +44,9 @@ pub struct LiveSettings {
 /// Everything a simulation starts from.
 #[derive(Clone, Debug)]
 pub struct SimulationSetup {
-    /// Initial particle spacing `l0`, m.
-    pub l0: f64,
     /// Fluid properties.
     pub fluid: FluidProperties,
-    /// Numerical settings.
+    /// Numerical settings, `l0` among them.
     pub settings: SolverSettings,
     /// All particles (fluid, walls, body).
     pub particles: Particles,
@@ -230,7 +148,6 @@ pub enum SimError {
 /// An MPS simulation: particles, their neighbour structures, the pressure
 /// solver's work space and the optional rigid body.
 pub struct Simulation {
-    l0: f64,
     fluid: FluidProperties,
     settings: SolverSettings,
     constants: KernelConstants,
@@ -239,26 +156,24 @@ pub struct Simulation {
     domain: Aabb,
     grid: CellGrid,
     neighbours: NeighbourList,
-    matrix: SparseSymmetric,
-    rhs: Vec<f64>,
-    solution: Vec<f64>,
-    unknown_of: Vec<u32>,
-    /// The unknowns' order for the parallel preconditioner.
-    order: BlockOrder,
+    equation: PressureEquation,
     iccg: Iccg,
-    scratch_vectors: Vec<DVec2>,
+    /// `ν ∇²u` of the fluid particles, m/s².
+    viscous_acceleration: Vec<DVec2>,
+    /// Velocity change of the collision model, m/s.
+    collision_velocity_change: Vec<DVec2>,
+    /// Velocity change of the pressure gradient, m/s.
+    pressure_velocity_change: Vec<DVec2>,
     time: f64,
     steps: u64,
     removed_fluid: usize,
     pool: Arc<rayon::ThreadPool>,
 }
 
-const NOT_UNKNOWN: u32 = u32::MAX;
-
 impl Simulation {
     /// Builds a simulation, computing `n0` and `λ` for both radii.
     pub fn new(setup: SimulationSetup) -> Result<Self, SimError> {
-        let l0 = setup.l0;
+        let l0 = setup.settings.l0;
         let constants = KernelConstants::new(
             l0,
             setup.settings.radius_number_density * l0,
@@ -283,7 +198,6 @@ impl Simulation {
             .with_column_order(extent.x > extent.y);
         let n = setup.particles.len();
         let mut sim = Self {
-            l0,
             fluid: setup.fluid,
             settings: setup.settings,
             constants,
@@ -292,13 +206,11 @@ impl Simulation {
             domain: setup.domain,
             grid,
             neighbours: NeighbourList::default(),
-            matrix: SparseSymmetric::default(),
-            rhs: Vec::new(),
-            solution: Vec::new(),
-            unknown_of: vec![NOT_UNKNOWN; n],
-            order: BlockOrder::default(),
+            equation: PressureEquation::default(),
             iccg: Iccg::default(),
-            scratch_vectors: vec![DVec2::ZERO; n],
+            viscous_acceleration: vec![DVec2::ZERO; n],
+            collision_velocity_change: vec![DVec2::ZERO; n],
+            pressure_velocity_change: vec![DVec2::ZERO; n],
             time: 0.0,
             steps: 0,
             removed_fluid: 0,
@@ -311,7 +223,7 @@ impl Simulation {
 
     /// Initial particle spacing `l0`, m.
     pub fn l0(&self) -> f64 {
-        self.l0
+        self.settings.l0
     }
     /// Fluid properties.
     pub fn fluid(&self) -> &FluidProperties {
@@ -380,7 +292,7 @@ impl Simulation {
         if speed > 0.0 {
             self.settings
                 .max_dt
-                .min(self.settings.courant * self.l0 / speed)
+                .min(self.settings.courant * self.settings.l0 / speed)
         } else {
             self.settings.max_dt
         }
@@ -452,7 +364,9 @@ impl Simulation {
         if !escaped.is_empty() {
             self.particles.remove(&escaped);
             let n = self.particles.len();
-            self.scratch_vectors.truncate(n);
+            self.viscous_acceleration.truncate(n);
+            self.collision_velocity_change.truncate(n);
+            self.pressure_velocity_change.truncate(n);
             if let Some(body) = &mut self.body {
                 body.first_particle -= escaped.partition_point(|&i| i < body.first_particle);
             }
@@ -490,18 +404,39 @@ impl Simulation {
         let mut phases = PhaseTimes::default();
         let max_speed = self.max_speed();
         let dt = self.dt_for_speed(max_speed);
+        let s = self.settings;
 
         // 1. Explicit predictor: u* = u + Δt (ν ∇²u + g), r* = r + Δt u*; the
         // body moves with its velocity of the last step.
         let started = Instant::now();
         let body_dy = self.body.as_ref().map_or(0.0, |b| b.velocity * dt);
-        if self.fluid.kinematic_viscosity > 0.0 {
+        let viscous = self.fluid.kinematic_viscosity > 0.0;
+        if viscous {
             let t = Instant::now();
             self.rebuild_neighbours();
             phases.neighbours += t.elapsed();
-            self.viscous_accelerations();
+            let p = &self.particles;
+            explicit::viscous_accelerations(
+                &p.kind,
+                &p.position,
+                &p.velocity,
+                &self.neighbours,
+                &self.constants.laplacian,
+                self.fluid.kinematic_viscosity,
+                &mut self.viscous_acceleration,
+            );
         }
-        self.predict(dt);
+        {
+            let p = &mut self.particles;
+            explicit::predict(
+                &p.kind,
+                &mut p.position,
+                &mut p.velocity,
+                self.fluid.gravity,
+                viscous.then_some(self.viscous_acceleration.as_slice()),
+                dt,
+            );
+        }
         self.place_body(body_dy);
         self.check_particles()?;
         phases.explicit += started.elapsed();
@@ -512,43 +447,73 @@ impl Simulation {
 
         // 2. Collision; 3. number density at r*, free surface, connectivity.
         let t = Instant::now();
-        self.collide(dt);
-        let radius_nd = self.constants.number_density.radius;
+        let p = &mut self.particles;
+        explicit::collide(
+            &p.kind,
+            &mut p.position,
+            &mut p.velocity,
+            &self.neighbours,
+            s.collision_distance * s.l0,
+            s.restitution,
+            dt,
+            &mut self.collision_velocity_change,
+        );
         {
-            let kinds = &self.particles.kind;
+            let kinds = &p.kind;
             number_density(
-                &self.particles.position,
+                &p.position,
                 &self.neighbours,
-                radius_nd,
+                self.constants.number_density.radius,
                 |i| kinds[i].in_pressure_equation(),
-                &mut self.particles.number_density,
+                &mut p.number_density,
             );
         }
-        let free_surface_particles = self.set_boundary_conditions();
+        let free_surface_particles = surface::set_boundary_conditions(
+            &p.kind,
+            &p.position,
+            &p.number_density,
+            &self.neighbours,
+            &self.constants,
+            &s,
+            &mut p.condition,
+        );
         phases.explicit += t.elapsed();
 
         // 4. Pressure Poisson equation.
         let t = Instant::now();
-        self.assemble_pressure_equation(dt);
+        let input = EquationInput {
+            positions: &p.position,
+            velocities: &p.velocity,
+            kinds: &p.kind,
+            conditions: &p.condition,
+            number_density: &p.number_density,
+            solved_pressure: &p.solved_pressure,
+            neighbours: &self.neighbours,
+            cell_order: self.grid.sorted(),
+            constants: &self.constants,
+            settings: &s,
+            density: self.fluid.density,
+            dt,
+        };
+        pressure_equation::assemble(&input, self.pool.current_num_threads(), &mut self.equation);
         phases.ppe_assembly += t.elapsed();
         let t = Instant::now();
         let limits = SolverLimits {
-            tolerance: self.settings.ppe_tolerance,
-            min_iterations: self.settings.ppe_min_iterations,
-            max_iterations: self.settings.ppe_max_iterations,
+            tolerance: s.ppe_tolerance,
+            min_iterations: s.ppe_min_iterations,
+            max_iterations: s.ppe_max_iterations,
         };
+        let eq = &mut self.equation;
         let report = self.iccg.solve(
-            &self.matrix,
-            self.order.starts(),
-            &self.rhs,
-            &mut self.solution,
+            &eq.matrix,
+            eq.order.starts(),
+            &eq.rhs,
+            &mut eq.solution,
             limits,
         );
         phases.ppe_solve += t.elapsed();
         // A NaN residual fails too.
-        if report.relative_residual.is_nan()
-            || report.relative_residual > self.settings.ppe_failure_residual
-        {
+        if report.relative_residual.is_nan() || report.relative_residual > s.ppe_failure_residual {
             return Err(SimError::PressureSolve {
                 iterations: report.iterations,
                 residual: report.relative_residual,
@@ -558,8 +523,32 @@ impl Simulation {
 
         // 5. Pressure gradient and correction; body force and motion.
         let t = Instant::now();
-        self.scatter_pressure();
-        self.correct(dt);
+        let p = &mut self.particles;
+        projection::scatter_pressure(
+            &eq.unknown_of,
+            &eq.solution,
+            s.clamp_negative_pressure,
+            &mut p.solved_pressure,
+            &mut p.pressure,
+        );
+        projection::pressure_velocity_change(
+            &p.kind,
+            &p.condition,
+            &p.position,
+            &p.pressure,
+            &self.neighbours,
+            &self.constants.number_density,
+            s.gradient_correction
+                .then_some(s.gradient_correction_min_fill),
+            dt / self.fluid.density,
+            &mut self.pressure_velocity_change,
+        );
+        explicit::apply_velocity_change(
+            &mut p.position,
+            &mut p.velocity,
+            &self.pressure_velocity_change,
+            dt,
+        );
         self.move_body(dt);
         self.time += dt;
         self.steps += 1;
@@ -571,432 +560,11 @@ impl Simulation {
             time: self.time,
             dt,
             ppe: report,
-            ppe_unknowns: self.matrix.rows(),
+            ppe_unknowns: self.equation.matrix.rows(),
             free_surface_particles,
             max_speed,
             phases,
         })
-    }
-
-    /// `ν ∇²u` of every fluid particle into `scratch_vectors` (all particles
-    /// count as neighbours; walls carry zero velocity, bodies their own).
-    fn viscous_accelerations(&mut self) {
-        let nu = self.fluid.kinematic_viscosity;
-        let p = &self.particles;
-        let list = &self.neighbours;
-        let c = &self.constants.laplacian;
-        self.scratch_vectors
-            .par_iter_mut()
-            .enumerate()
-            .for_each(|(i, a)| {
-                *a = if p.kind[i] == ParticleKind::Fluid {
-                    vector_laplacian_at(i, &p.position, &p.velocity, list, c) * nu
-                } else {
-                    DVec2::ZERO
-                };
-            });
-    }
-
-    fn predict(&mut self, dt: f64) {
-        let g = self.fluid.gravity;
-        let viscous = self.fluid.kinematic_viscosity > 0.0;
-        let scratch = &self.scratch_vectors;
-        let p = &mut self.particles;
-        p.position
-            .par_iter_mut()
-            .zip(p.velocity.par_iter_mut())
-            .zip(p.kind.par_iter())
-            .enumerate()
-            .for_each(|(i, ((x, v), k))| {
-                if *k == ParticleKind::Fluid {
-                    let a = if viscous { g + scratch[i] } else { g };
-                    *v += a * dt;
-                    *x += *v * dt;
-                }
-            });
-    }
-
-    /// Collision model: fluid particle pairs closer than the collision
-    /// distance that approach each other exchange momentum with restitution
-    /// `e`; equal masses between fluid particles, solids as infinitely heavy.
-    /// Velocities change by `Δv_i = -Σ_j m_j/(m_i+m_j) (1+e) (v_ij·e_ij) e_ij`
-    /// (Jacobi-style, from the velocities before the collision), positions by `Δv_i Δt`.
-    fn collide(&mut self, dt: f64) {
-        let distance = self.settings.collision_distance * self.l0;
-        let d2 = distance * distance;
-        let e = self.settings.restitution;
-        let p = &self.particles;
-        let list = &self.neighbours;
-        self.scratch_vectors
-            .par_iter_mut()
-            .enumerate()
-            .for_each(|(i, dv)| {
-                *dv = DVec2::ZERO;
-                if p.kind[i] != ParticleKind::Fluid {
-                    return;
-                }
-                let xi = p.position[i];
-                let vi = p.velocity[i];
-                for &j in list.of(i) {
-                    let j = j as usize;
-                    let r = p.position[j] - xi;
-                    let r2 = r.length_squared();
-                    if r2 >= d2 || r2 == 0.0 {
-                        continue;
-                    }
-                    let unit = r / r2.sqrt();
-                    let approach = (vi - p.velocity[j]).dot(unit);
-                    if approach > 0.0 {
-                        let share = if p.kind[j] == ParticleKind::Fluid {
-                            0.5
-                        } else {
-                            1.0
-                        };
-                        *dv -= unit * (share * (1.0 + e) * approach);
-                    }
-                }
-            });
-        let dv = &self.scratch_vectors;
-        let p = &mut self.particles;
-        p.velocity
-            .par_iter_mut()
-            .zip(p.position.par_iter_mut())
-            .zip(dv.par_iter())
-            .for_each(|((v, x), d)| {
-                *v += *d;
-                *x += *d * dt;
-            });
-    }
-
-    /// Free surface by `n* < β n0`, then excludes every group of interior
-    /// particles not connected (through Laplacian neighbours) to a
-    /// free-surface particle, whose equations would be singular.
-    /// Returns the number of free-surface particles.
-    fn set_boundary_conditions(&mut self) -> usize {
-        let n0 = self.constants.number_density.n0;
-        let fluid_threshold = self.settings.surface_threshold * n0;
-        let solid_threshold = self.settings.solid_surface_threshold * n0;
-        let p = &mut self.particles;
-        p.condition
-            .par_iter_mut()
-            .zip(p.kind.par_iter().zip(p.number_density.par_iter()))
-            .for_each(|(c, (k, n))| {
-                *c = if !k.in_pressure_equation() {
-                    PressureCondition::Excluded
-                } else if *n
-                    < if k.is_solid() {
-                        solid_threshold
-                    } else {
-                        fluid_threshold
-                    }
-                {
-                    PressureCondition::FreeSurface
-                } else {
-                    PressureCondition::Interior
-                };
-            });
-        let n = p.len();
-        let radius2 = self.constants.laplacian.radius * self.constants.laplacian.radius;
-        let mut reached: Vec<bool> = p
-            .condition
-            .iter()
-            .map(|c| *c == PressureCondition::FreeSurface)
-            .collect();
-        let mut stack: Vec<u32> = (0..n as u32).filter(|&i| reached[i as usize]).collect();
-        let surface = stack.len();
-        while let Some(i) = stack.pop() {
-            let i = i as usize;
-            let xi = p.position[i];
-            for &j in self.neighbours.of(i) {
-                let j = j as usize;
-                if !reached[j]
-                    && p.condition[j] == PressureCondition::Interior
-                    && (p.position[j] - xi).length_squared() < radius2
-                {
-                    reached[j] = true;
-                    stack.push(j as u32);
-                }
-            }
-        }
-        for (c, r) in p.condition.iter_mut().zip(&reached) {
-            if *c == PressureCondition::Interior && !r {
-                *c = PressureCondition::Excluded;
-            }
-        }
-        surface
-    }
-
-    /// Assembles `Σ_j a_ij (P_i - P_j) + (ρ κ/Δt²) P_i = r ρ/Δt² (n*_i - n0)/n0`
-    /// for every interior particle, with `a_ij = (2d/(λ n0)) w(r_ij)` over
-    /// neighbours in the equation (Eqs. 10 and 12; `κ` the compressibility,
-    /// `r` the source relaxation). Free-surface neighbours enter with `P_j = 0`.
-    fn assemble_pressure_equation(&mut self, dt: f64) {
-        let p = &self.particles;
-        let n = p.len();
-        self.unknown_of.clear();
-        self.unknown_of.resize(n, NOT_UNKNOWN);
-        // Unknowns first numbered in the grid's cell order, the order of
-        // every neighbour row (so each row's columns come out ascending, and
-        // the preconditioner's blocks are spatial slabs), then put in the
-        // preconditioner's block order, in which the matrix is assembled.
-        let mut rows = 0u32;
-        for &i in self.grid.sorted() {
-            let i = i as usize;
-            if p.condition[i] == PressureCondition::Interior {
-                self.unknown_of[i] = rows;
-                rows += 1;
-            }
-        }
-        let rows = rows as usize;
-        let lap = self.constants.laplacian;
-        let coefficient = 2.0 * DIMENSION / (lap.lambda * lap.n0);
-        let rho = self.fluid.density;
-        let diagonal_shift = rho * self.settings.compressibility / (dt * dt);
-        let source = self.settings.source_relaxation * rho / (dt * dt);
-        let n0 = self.constants.number_density.n0;
-        let list = &self.neighbours;
-        let cell_rows: Vec<u32> = {
-            let unknown_of = &self.unknown_of;
-            self.grid
-                .sorted()
-                .iter()
-                .copied()
-                .filter(|&i| unknown_of[i as usize] != NOT_UNKNOWN)
-                .collect()
-        };
-
-        // Entries per row: its unknown neighbours at `0 < r < r_e` plus the
-        // diagonal, and its last column in cell order. The fill applies
-        // exactly this test (no square root), and keeps an entry whose weight
-        // rounds to 0 at `r` within an ulp of `r_e`: a row counted longer
-        // than it is filled would leave column-0 entries behind (out of
-        // bounds in the sweeps).
-        let radius2 = lap.radius * lap.radius;
-        let in_reach = |r2: f64| r2 > 0.0 && r2 < radius2;
-        let (counts, last_column): (Vec<usize>, Vec<u32>) = {
-            let unknown_of = &self.unknown_of;
-            cell_rows
-                .par_iter()
-                .map(|&i| {
-                    let i = i as usize;
-                    let xi = p.position[i];
-                    let mut count = 1;
-                    let mut last = unknown_of[i];
-                    for &j in list.of(i) {
-                        let col = unknown_of[j as usize];
-                        if col != NOT_UNKNOWN
-                            && in_reach((p.position[j as usize] - xi).length_squared())
-                        {
-                            count += 1;
-                            last = last.max(col);
-                        }
-                    }
-                    (count, last)
-                })
-                .unzip()
-        };
-        self.order
-            .compute(&last_column, self.pool.current_num_threads());
-        let order = &self.order;
-        let new_of = order.new_of();
-        self.unknown_of.par_iter_mut().for_each(|u| {
-            if *u != NOT_UNKNOWN {
-                *u = new_of[*u as usize];
-            }
-        });
-        let unknown_of = &self.unknown_of;
-        // Particle of each row, in block order.
-        let row_particles: Vec<u32> = order
-            .order()
-            .iter()
-            .map(|&old| cell_rows[old as usize])
-            .collect();
-
-        let m = &mut self.matrix;
-        m.row_offsets.clear();
-        m.row_offsets.push(0);
-        let mut total = 0;
-        for &old in order.order() {
-            total += counts[old as usize];
-            m.row_offsets.push(total);
-        }
-        m.columns.clear();
-        m.columns.resize(total, 0);
-        m.values.clear();
-        m.values.resize(total, 0.0);
-        m.diagonal.clear();
-        m.diagonal.resize(rows, 0);
-        self.rhs.clear();
-        self.rhs.resize(rows, 0.0);
-
-        let mut row_slices: Vec<(&mut [u32], &mut [f64])> = Vec::with_capacity(rows);
-        let mut cols_rest = m.columns.as_mut_slice();
-        let mut vals_rest = m.values.as_mut_slice();
-        for w in m.row_offsets.windows(2) {
-            let (ch, ct) = cols_rest.split_at_mut(w[1] - w[0]);
-            let (vh, vt) = vals_rest.split_at_mut(w[1] - w[0]);
-            row_slices.push((ch, vh));
-            cols_rest = ct;
-            vals_rest = vt;
-        }
-        row_slices
-            .into_par_iter()
-            .zip(m.diagonal.par_iter_mut())
-            .zip(self.rhs.par_iter_mut())
-            .zip(row_particles.par_iter())
-            .for_each(|((((cols, vals), diag_pos), b), &i)| {
-                let i = i as usize;
-                let row = unknown_of[i];
-                let xi = p.position[i];
-                let mut diag = diagonal_shift;
-                let mut k = 0;
-                let mut diag_placed = false;
-                let mut place = |col: u32, value: f64, k: &mut usize| {
-                    if !diag_placed && col > row {
-                        *diag_pos = *k;
-                        cols[*k] = row;
-                        *k += 1;
-                        diag_placed = true;
-                    }
-                    cols[*k] = col;
-                    vals[*k] = value;
-                    *k += 1;
-                };
-                // Columns ascend in block order when the block-interior
-                // ones (in cell order) come before the separator ones.
-                let mut separators = false;
-                for &j in list.of(i) {
-                    let ju = j as usize;
-                    if !p.kind[ju].in_pressure_equation() {
-                        continue;
-                    }
-                    let r2 = (p.position[ju] - xi).length_squared();
-                    if !in_reach(r2) {
-                        continue;
-                    }
-                    let a = coefficient * weight(r2.sqrt(), lap.radius);
-                    diag += a;
-                    let col = unknown_of[ju];
-                    if col != NOT_UNKNOWN {
-                        if order.is_separator(col) {
-                            separators = true;
-                        } else {
-                            place(col, -a, &mut k);
-                        }
-                    }
-                }
-                if separators {
-                    for &j in list.of(i) {
-                        let col = unknown_of[j as usize];
-                        if col == NOT_UNKNOWN || !order.is_separator(col) {
-                            continue;
-                        }
-                        let r2 = (p.position[j as usize] - xi).length_squared();
-                        if in_reach(r2) {
-                            place(col, -coefficient * weight(r2.sqrt(), lap.radius), &mut k);
-                        }
-                    }
-                }
-                if !diag_placed {
-                    *diag_pos = k;
-                    cols[k] = row;
-                }
-                vals[*diag_pos] = diag;
-                *b = source * (p.number_density[i] - n0) / n0;
-            });
-        // Convert each row's local diagonal position into a global one.
-        for (r, d) in m.diagonal.iter_mut().enumerate() {
-            *d += m.row_offsets[r];
-        }
-        // Warm start from the last solve's own solution: the clamped
-        // pressure would put back the negative values it cut (24% more
-        // iterations while a still tank settles).
-        self.solution.clear();
-        self.solution
-            .extend(row_particles.iter().map(|&i| p.solved_pressure[i as usize]));
-    }
-
-    /// Writes the solution back: unknowns get theirs, every other particle 0;
-    /// negative pressures are clamped to 0 when the settings say so (the
-    /// solve's own value is kept as the next warm start).
-    fn scatter_pressure(&mut self) {
-        let clamp = self.settings.clamp_negative_pressure;
-        let unknown_of = &self.unknown_of;
-        let solution = &self.solution;
-        let p = &mut self.particles;
-        p.pressure
-            .par_iter_mut()
-            .zip(p.solved_pressure.par_iter_mut())
-            .enumerate()
-            .for_each(|(i, (pr, solved))| {
-                let u = unknown_of[i];
-                *solved = if u == NOT_UNKNOWN {
-                    0.0
-                } else {
-                    solution[u as usize]
-                };
-                *pr = if clamp { solved.max(0.0) } else { *solved };
-            });
-    }
-
-    /// `u^{n+1} = u* - (Δt/ρ) <∇P>`, `r^{n+1} = r* + Δt (u^{n+1} - u*)`, with
-    /// Koshizuka's stabilised gradient (`P_j - P̂_i`, `P̂_i` the minimum over
-    /// the particle and its neighbours in the pressure equation), corrected
-    /// for interior particles when the settings say so.
-    fn correct(&mut self, dt: f64) {
-        let correction = self
-            .settings
-            .gradient_correction
-            .then_some(self.settings.gradient_correction_min_fill);
-        let factor = dt / self.fluid.density;
-        let c = self.constants.number_density;
-        let r2 = c.radius * c.radius;
-        let p = &self.particles;
-        let list = &self.neighbours;
-        let counts = |j: usize| p.kind[j].in_pressure_equation();
-        self.scratch_vectors
-            .par_iter_mut()
-            .enumerate()
-            .for_each(|(i, du)| {
-                *du = DVec2::ZERO;
-                if p.kind[i] != ParticleKind::Fluid {
-                    return;
-                }
-                // P̂_i: the minimum pressure over i and its neighbours in the equation.
-                let xi = p.position[i];
-                let minimum = list
-                    .of(i)
-                    .iter()
-                    .map(|&j| j as usize)
-                    .filter(|&j| counts(j) && (p.position[j] - xi).length_squared() < r2)
-                    .fold(p.pressure[i], |m, j| m.min(p.pressure[j]));
-                // The plain stabilised form where no correction applies.
-                let min_fill = match correction {
-                    Some(fill) if p.condition[i] == PressureCondition::Interior => fill,
-                    _ => f64::INFINITY,
-                };
-                let (grad, _) = corrected_gradient_with_reference(
-                    i,
-                    minimum,
-                    &p.position,
-                    &p.pressure,
-                    list,
-                    &c,
-                    counts,
-                    min_fill,
-                );
-                *du = -grad * factor;
-            });
-        let du = &self.scratch_vectors;
-        let p = &mut self.particles;
-        p.velocity
-            .par_iter_mut()
-            .zip(p.position.par_iter_mut())
-            .zip(du.par_iter())
-            .for_each(|((v, x), d)| {
-                *v += *d;
-                *x += *d * dt;
-            });
     }
 
     /// Fluid force on the body from its surface particles' pressures, each

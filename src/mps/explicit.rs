@@ -1,0 +1,165 @@
+//! The explicit phase of the step (the paper's steps 1 and 2): viscous
+//! acceleration, the predictor and the collision model, each over slices.
+
+use glam::DVec2;
+use rayon::prelude::*;
+
+use super::kernel::LatticeConstants;
+use super::neighbours::NeighbourList;
+use super::operators::vector_laplacian_at;
+use super::particles::ParticleKind;
+
+/// `ν <∇²u>_i` (m/s², Eq. 10 on each velocity component) of every fluid
+/// particle into `out`; other particles get 0. Every particle counts as a
+/// neighbour: walls carry zero velocity, bodies their own.
+pub fn viscous_accelerations(
+    kinds: &[ParticleKind],
+    positions: &[DVec2],
+    velocities: &[DVec2],
+    neighbours: &NeighbourList,
+    laplacian: &LatticeConstants,
+    kinematic_viscosity: f64,
+    out: &mut [DVec2],
+) {
+    out.par_iter_mut().enumerate().for_each(|(i, a)| {
+        *a = if kinds[i] == ParticleKind::Fluid {
+            vector_laplacian_at(i, positions, velocities, neighbours, laplacian)
+                * kinematic_viscosity
+        } else {
+            DVec2::ZERO
+        };
+    });
+}
+
+/// Predictor for fluid particles: `u* = u + Δt (g + a_ν)`, `r* = r + Δt u*`
+/// (`a_ν` the viscous acceleration, `None` when inviscid).
+pub fn predict(
+    kinds: &[ParticleKind],
+    positions: &mut [DVec2],
+    velocities: &mut [DVec2],
+    gravity: DVec2,
+    viscous: Option<&[DVec2]>,
+    dt: f64,
+) {
+    positions
+        .par_iter_mut()
+        .zip(velocities.par_iter_mut())
+        .zip(kinds.par_iter())
+        .enumerate()
+        .for_each(|(i, ((x, v), k))| {
+            if *k == ParticleKind::Fluid {
+                let a = viscous.map_or(gravity, |a| gravity + a[i]);
+                *v += a * dt;
+                *x += *v * dt;
+            }
+        });
+}
+
+/// Collision model: fluid particle pairs closer than `distance` (m) that
+/// approach each other exchange momentum with restitution `e`; equal
+/// masses between fluid particles, solids as infinitely heavy:
+/// `Δv_i = -Σ_j m_j/(m_i+m_j) (1+e) (v_ij·e_ij) e_ij` (Jacobi-style, from
+/// the velocities before the collision) into `velocity_change`; then
+/// `v += Δv`, `r += Δv Δt`.
+#[allow(clippy::too_many_arguments)]
+pub fn collide(
+    kinds: &[ParticleKind],
+    positions: &mut [DVec2],
+    velocities: &mut [DVec2],
+    neighbours: &NeighbourList,
+    distance: f64,
+    restitution: f64,
+    dt: f64,
+    velocity_change: &mut [DVec2],
+) {
+    let d2 = distance * distance;
+    {
+        let (positions, velocities) = (&*positions, &*velocities);
+        velocity_change
+            .par_iter_mut()
+            .enumerate()
+            .for_each(|(i, dv)| {
+                *dv = DVec2::ZERO;
+                if kinds[i] != ParticleKind::Fluid {
+                    return;
+                }
+                let xi = positions[i];
+                let vi = velocities[i];
+                for &j in neighbours.of(i) {
+                    let j = j as usize;
+                    let r = positions[j] - xi;
+                    let r2 = r.length_squared();
+                    if r2 >= d2 || r2 == 0.0 {
+                        continue;
+                    }
+                    let unit = r / r2.sqrt();
+                    let approach = (vi - velocities[j]).dot(unit);
+                    if approach > 0.0 {
+                        let share = if kinds[j] == ParticleKind::Fluid {
+                            0.5
+                        } else {
+                            1.0
+                        };
+                        *dv -= unit * (share * (1.0 + restitution) * approach);
+                    }
+                }
+            });
+    }
+    apply_velocity_change(positions, velocities, velocity_change, dt);
+}
+
+/// `v += Δv`, `r += Δv Δt` for every particle.
+pub fn apply_velocity_change(
+    positions: &mut [DVec2],
+    velocities: &mut [DVec2],
+    velocity_change: &[DVec2],
+    dt: f64,
+) {
+    velocities
+        .par_iter_mut()
+        .zip(positions.par_iter_mut())
+        .zip(velocity_change.par_iter())
+        .for_each(|((v, x), d)| {
+            *v += *d;
+            *x += *d * dt;
+        });
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::mps::neighbours::{Aabb, CellGrid};
+
+    #[test]
+    fn a_head_on_pair_keeps_its_momentum_and_loses_speed_by_e() {
+        let positions0 = vec![DVec2::new(0.0, 0.0), DVec2::new(0.004, 0.0)];
+        let mut positions = positions0.clone();
+        let mut velocities = vec![DVec2::new(1.0, 0.0), DVec2::new(-1.0, 0.0)];
+        let kinds = vec![ParticleKind::Fluid; 2];
+        let mut grid = CellGrid::new(
+            Aabb {
+                min: DVec2::splat(-1.0),
+                max: DVec2::splat(1.0),
+            },
+            0.01,
+        );
+        grid.rebuild(&positions);
+        let mut list = NeighbourList::default();
+        grid.neighbour_list(&positions, 0.01, &mut list);
+        let mut dv = vec![DVec2::ZERO; 2];
+        collide(
+            &kinds,
+            &mut positions,
+            &mut velocities,
+            &list,
+            0.005,
+            0.2,
+            1e-3,
+            &mut dv,
+        );
+        assert!((velocities[0] + velocities[1]).length() < 1e-12);
+        // Relative speed 2 becomes -e·2: each now moves at -0.2 / +0.2.
+        assert!((velocities[0].x + 0.2).abs() < 1e-12, "{}", velocities[0]);
+        assert!((positions[0].x - (positions0[0].x - 1.2e-3)).abs() < 1e-12);
+    }
+}

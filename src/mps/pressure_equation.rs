@@ -1,0 +1,563 @@
+//! Assembly of the pressure Poisson equation (the paper's step 4) over the
+//! particle slices: which particles are unknowns, the matrix of the chosen
+//! Laplacian model, the chosen source term, and the compressibility term.
+//!
+//! The equation of an interior particle `i` is written with the matrix
+//! positive definite:
+//! `Σ_j a_ij (P_i - P_j) + P_i/(c² Δt²) = -b_i`, where `<∇²P>_i = b_i` and
+//! `a_ij` is the Laplacian's coefficient ([`LaplacianModel`]); free-surface
+//! neighbours enter with `P_j = 0` (their `a_ij` stays on the diagonal:
+//! Dirichlet), and particles outside the equation (dummies, cut-off
+//! groups) do not enter at all.
+
+use glam::DVec2;
+use rayon::prelude::*;
+
+use super::kernel::KernelConstants;
+use super::neighbours::NeighbourList;
+use super::operators::{
+    density_rate_and_divergence, higher_order_laplacian_coefficient, standard_laplacian_coefficient,
+};
+use super::particles::{ParticleKind, PressureCondition};
+use super::ppe::{BlockOrder, SparseSymmetric};
+use super::settings::{LaplacianModel, PressureSource, SolverSettings};
+
+/// Marks a particle that is not an unknown.
+pub const NOT_UNKNOWN: u32 = u32::MAX;
+
+/// What the assembly reads: the particles at the predicted state `r*`,
+/// `u*` and their neighbours.
+#[derive(Clone, Copy)]
+pub struct EquationInput<'a> {
+    /// Positions `r*`, m.
+    pub positions: &'a [DVec2],
+    /// Velocities `u*`, m/s.
+    pub velocities: &'a [DVec2],
+    /// Particle kinds.
+    pub kinds: &'a [ParticleKind],
+    /// Boundary conditions of this solve.
+    pub conditions: &'a [PressureCondition],
+    /// Number density `n*` at the number-density radius.
+    pub number_density: &'a [f64],
+    /// The last solve's own pressures, Pa (the warm start).
+    pub solved_pressure: &'a [f64],
+    /// Neighbours at the largest radius.
+    pub neighbours: &'a NeighbourList,
+    /// Particle indices in the neighbour grid's cell order.
+    pub cell_order: &'a [u32],
+    /// `n0`, `λ` and radii.
+    pub constants: &'a KernelConstants,
+    /// The schemes and their coefficients.
+    pub settings: &'a SolverSettings,
+    /// Fluid density ρ, kg/m³.
+    pub density: f64,
+    /// Time step Δt, s.
+    pub dt: f64,
+}
+
+/// The assembled equation and its work space.
+#[derive(Clone, Debug, Default)]
+pub struct PressureEquation {
+    /// The matrix, rows in the preconditioner's block order.
+    pub matrix: SparseSymmetric,
+    /// Right-hand side `-b_i`, Pa/m².
+    pub rhs: Vec<f64>,
+    /// Solution, Pa: the warm start on return from [`assemble`].
+    pub solution: Vec<f64>,
+    /// Unknown (row) of each particle, [`NOT_UNKNOWN`] for the others.
+    pub unknown_of: Vec<u32>,
+    /// The unknowns' order for the parallel preconditioner.
+    pub order: BlockOrder,
+}
+
+/// Laplacian coefficient `a_ij` of a pair at distance `distance` (m), m⁻².
+#[inline]
+pub fn laplacian_coefficient(model: LaplacianModel, distance: f64, c: &KernelConstants) -> f64 {
+    match model {
+        LaplacianModel::Standard => standard_laplacian_coefficient(distance, &c.laplacian),
+        LaplacianModel::HigherOrder => higher_order_laplacian_coefficient(distance, &c.laplacian),
+    }
+}
+
+/// The source `b_i` of `<∇²P>_i = b_i` for particle `i` (Pa/m²), by the
+/// settings' [`PressureSource`]; neighbours of every kind count (walls and
+/// dummies at rest, bodies with their velocity).
+pub fn source_term(i: usize, input: &EquationInput) -> f64 {
+    let s = input.settings;
+    let c = &input.constants.number_density;
+    let rho = input.density;
+    let dt = input.dt;
+    let deviation = (input.number_density[i] - c.n0) / c.n0;
+    let rates = || {
+        density_rate_and_divergence(
+            i,
+            input.positions,
+            input.velocities,
+            input.neighbours,
+            c,
+            |_| true,
+        )
+    };
+    match s.pressure_source {
+        // Eq. 12: `b = -r (ρ/Δt²) (n* - n0)/n0`.
+        PressureSource::Density => -s.source_relaxation * rho / (dt * dt) * deviation,
+        // Khayyer & Gotoh (2009): `b = -(ρ/(n0 Δt)) Dn*/Dt`; with ECS
+        // (Khayyer & Gotoh 2011) the error-compensating part
+        // `-(ρ/Δt) [|(n*-n0)/n0| (1/n0) Dn*/Dt + |(Δt/n0) Dn*/Dt| (1/Δt) (n*-n0)/n0]`,
+        // which pulls a compressed (expanded) neighbourhood back towards
+        // `n0` in proportion to both its deviation and its rate.
+        PressureSource::HigherOrder => {
+            let (rate, _) = rates();
+            let mut b = -rho / (c.n0 * dt) * rate;
+            if s.error_compensation {
+                let relative_rate = rate / c.n0;
+                b -= rho / dt
+                    * (deviation.abs() * relative_rate
+                        + (dt * relative_rate).abs() / dt * deviation);
+            }
+            b
+        }
+        // Tanaka & Masunaga (2010): `b = (1-γ) (ρ/Δt) ∇·u* - γ (ρ/Δt²) (n*-n0)/n0`.
+        PressureSource::Mixed => {
+            let (_, divergence) = rates();
+            let gamma = s.mixed_source_weight;
+            (1.0 - gamma) * rho / dt * divergence - gamma * rho / (dt * dt) * deviation
+        }
+    }
+}
+
+/// Numbers the unknowns (interior particles, in cell order, then put in
+/// the preconditioner's block order for at most `max_blocks` blocks) and
+/// assembles the matrix, the right-hand side and the warm start.
+pub fn assemble(input: &EquationInput, max_blocks: usize, eq: &mut PressureEquation) {
+    let n = input.positions.len();
+    let conditions = input.conditions;
+    let kinds = input.kinds;
+    let positions = input.positions;
+    let list = input.neighbours;
+    let model = input.settings.laplacian;
+    let constants = input.constants;
+    eq.unknown_of.clear();
+    eq.unknown_of.resize(n, NOT_UNKNOWN);
+    // Unknowns first numbered in the grid's cell order, the order of every
+    // neighbour row (so each row's columns come out ascending, and the
+    // preconditioner's blocks are spatial slabs), then put in the
+    // preconditioner's block order, in which the matrix is assembled.
+    let mut rows = 0u32;
+    for &i in input.cell_order {
+        if conditions[i as usize] == PressureCondition::Interior {
+            eq.unknown_of[i as usize] = rows;
+            rows += 1;
+        }
+    }
+    let rows = rows as usize;
+    let diagonal_shift = if input.settings.sound_speed > 0.0 {
+        1.0 / (input.settings.sound_speed * input.dt).powi(2)
+    } else {
+        0.0
+    };
+    let cell_rows: Vec<u32> = input
+        .cell_order
+        .iter()
+        .copied()
+        .filter(|&i| eq.unknown_of[i as usize] != NOT_UNKNOWN)
+        .collect();
+
+    // Entries per row: its unknown neighbours at `0 < r < r_e` plus the
+    // diagonal, and its last column in cell order. The fill applies exactly
+    // this test (no square root), and keeps an entry whose coefficient
+    // rounds to 0 at `r` within an ulp of `r_e`: a row counted longer than
+    // it is filled would leave column-0 entries behind.
+    let radius2 = constants.laplacian.radius * constants.laplacian.radius;
+    let in_reach = |r2: f64| r2 > 0.0 && r2 < radius2;
+    let (counts, last_column): (Vec<usize>, Vec<u32>) = {
+        let unknown_of = &eq.unknown_of;
+        cell_rows
+            .par_iter()
+            .map(|&i| {
+                let i = i as usize;
+                let xi = positions[i];
+                let mut count = 1;
+                let mut last = unknown_of[i];
+                for &j in list.of(i) {
+                    let col = unknown_of[j as usize];
+                    if col != NOT_UNKNOWN && in_reach((positions[j as usize] - xi).length_squared())
+                    {
+                        count += 1;
+                        last = last.max(col);
+                    }
+                }
+                (count, last)
+            })
+            .unzip()
+    };
+    eq.order.compute(&last_column, max_blocks);
+    let order = &eq.order;
+    let new_of = order.new_of();
+    eq.unknown_of.par_iter_mut().for_each(|u| {
+        if *u != NOT_UNKNOWN {
+            *u = new_of[*u as usize];
+        }
+    });
+    let unknown_of = &eq.unknown_of;
+    // Particle of each row, in block order.
+    let row_particles: Vec<u32> = order
+        .order()
+        .iter()
+        .map(|&old| cell_rows[old as usize])
+        .collect();
+
+    let m = &mut eq.matrix;
+    m.row_offsets.clear();
+    m.row_offsets.push(0);
+    let mut total = 0;
+    for &old in order.order() {
+        total += counts[old as usize];
+        m.row_offsets.push(total);
+    }
+    m.columns.clear();
+    m.columns.resize(total, 0);
+    m.values.clear();
+    m.values.resize(total, 0.0);
+    m.diagonal.clear();
+    m.diagonal.resize(rows, 0);
+    eq.rhs.clear();
+    eq.rhs.resize(rows, 0.0);
+
+    let mut row_slices: Vec<(&mut [u32], &mut [f64])> = Vec::with_capacity(rows);
+    let mut cols_rest = m.columns.as_mut_slice();
+    let mut vals_rest = m.values.as_mut_slice();
+    for w in m.row_offsets.windows(2) {
+        let (ch, ct) = cols_rest.split_at_mut(w[1] - w[0]);
+        let (vh, vt) = vals_rest.split_at_mut(w[1] - w[0]);
+        row_slices.push((ch, vh));
+        cols_rest = ct;
+        vals_rest = vt;
+    }
+    row_slices
+        .into_par_iter()
+        .zip(m.diagonal.par_iter_mut())
+        .zip(eq.rhs.par_iter_mut())
+        .zip(row_particles.par_iter())
+        .for_each(|((((cols, vals), diag_pos), b), &i)| {
+            let i = i as usize;
+            let row = unknown_of[i];
+            let xi = positions[i];
+            let mut diag = diagonal_shift;
+            let mut k = 0;
+            let mut diag_placed = false;
+            let mut place = |col: u32, value: f64, k: &mut usize| {
+                if !diag_placed && col > row {
+                    *diag_pos = *k;
+                    cols[*k] = row;
+                    *k += 1;
+                    diag_placed = true;
+                }
+                cols[*k] = col;
+                vals[*k] = value;
+                *k += 1;
+            };
+            // Columns ascend in block order when the block-interior ones
+            // (in cell order) come before the separator ones.
+            let mut separators = false;
+            for &j in list.of(i) {
+                let ju = j as usize;
+                if !kinds[ju].in_pressure_equation() {
+                    continue;
+                }
+                let r2 = (positions[ju] - xi).length_squared();
+                if !in_reach(r2) {
+                    continue;
+                }
+                let a = laplacian_coefficient(model, r2.sqrt(), constants);
+                diag += a;
+                let col = unknown_of[ju];
+                if col != NOT_UNKNOWN {
+                    if order.is_separator(col) {
+                        separators = true;
+                    } else {
+                        place(col, -a, &mut k);
+                    }
+                }
+            }
+            if separators {
+                for &j in list.of(i) {
+                    let col = unknown_of[j as usize];
+                    if col == NOT_UNKNOWN || !order.is_separator(col) {
+                        continue;
+                    }
+                    let r2 = (positions[j as usize] - xi).length_squared();
+                    if in_reach(r2) {
+                        place(
+                            col,
+                            -laplacian_coefficient(model, r2.sqrt(), constants),
+                            &mut k,
+                        );
+                    }
+                }
+            }
+            if !diag_placed {
+                *diag_pos = k;
+                cols[k] = row;
+            }
+            vals[*diag_pos] = diag;
+            *b = -source_term(i, input);
+        });
+    // Convert each row's local diagonal position into a global one.
+    for (r, d) in m.diagonal.iter_mut().enumerate() {
+        *d += m.row_offsets[r];
+    }
+    // Warm start from the last solve's own solution: the clamped pressure
+    // would put back the negative values it cut (24% more iterations while
+    // a still tank settles).
+    eq.solution.clear();
+    eq.solution.extend(
+        row_particles
+            .iter()
+            .map(|&i| input.solved_pressure[i as usize]),
+    );
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::mps::neighbours::{Aabb, CellGrid};
+    use crate::mps::operators::laplacian_at;
+
+    /// A 24×16 block of fluid on the lattice, its top row free surface.
+    struct Block {
+        positions: Vec<DVec2>,
+        velocities: Vec<DVec2>,
+        kinds: Vec<ParticleKind>,
+        conditions: Vec<PressureCondition>,
+        number_density: Vec<f64>,
+        solved: Vec<f64>,
+        list: NeighbourList,
+        cell_order: Vec<u32>,
+        constants: KernelConstants,
+    }
+
+    fn block(l0: f64) -> Block {
+        let (nx, ny) = (24, 16);
+        let positions: Vec<DVec2> = (0..ny)
+            .flat_map(|j| (0..nx).map(move |i| DVec2::new(i as f64 * l0, j as f64 * l0)))
+            .collect();
+        let n = positions.len();
+        let constants = KernelConstants::new(l0, 2.1 * l0, 4.0 * l0);
+        let mut grid = CellGrid::new(
+            Aabb {
+                min: DVec2::splat(-1.0),
+                max: DVec2::splat(1.0),
+            },
+            constants.max_radius(),
+        );
+        grid.rebuild(&positions);
+        let mut list = NeighbourList::default();
+        grid.neighbour_list(&positions, constants.max_radius(), &mut list);
+        let conditions = positions
+            .iter()
+            .map(|p| {
+                if p.y > (ny as f64 - 1.5) * l0 {
+                    PressureCondition::FreeSurface
+                } else {
+                    PressureCondition::Interior
+                }
+            })
+            .collect();
+        // A gentle compression field: every source term is nonzero.
+        let velocities = positions
+            .iter()
+            .map(|p| DVec2::new(-p.x, -p.y) * 0.1)
+            .collect();
+        Block {
+            number_density: (0..n)
+                .map(|k| constants.number_density.n0 * (1.0 + 1e-3 * (k % 7) as f64))
+                .collect(),
+            velocities,
+            kinds: vec![ParticleKind::Fluid; n],
+            conditions,
+            solved: vec![0.0; n],
+            cell_order: grid.sorted().to_vec(),
+            positions,
+            list,
+            constants,
+        }
+    }
+
+    fn input<'a>(b: &'a Block, settings: &'a SolverSettings) -> EquationInput<'a> {
+        EquationInput {
+            positions: &b.positions,
+            velocities: &b.velocities,
+            kinds: &b.kinds,
+            conditions: &b.conditions,
+            number_density: &b.number_density,
+            solved_pressure: &b.solved,
+            neighbours: &b.list,
+            cell_order: &b.cell_order,
+            constants: &b.constants,
+            settings,
+            density: 1000.0,
+            dt: 1e-3,
+        }
+    }
+
+    fn entry(m: &SparseSymmetric, row: usize, col: u32) -> Option<f64> {
+        let range = m.row_offsets[row]..m.row_offsets[row + 1];
+        m.columns[range.clone()]
+            .iter()
+            .position(|&c| c == col)
+            .map(|k| m.values[range.start + k])
+    }
+
+    #[test]
+    fn the_matrix_is_symmetric_with_ascending_columns_for_every_scheme() {
+        let b = block(0.01);
+        for laplacian in [LaplacianModel::Standard, LaplacianModel::HigherOrder] {
+            for blocks in [1, 2, 3] {
+                let settings = SolverSettings {
+                    laplacian,
+                    ..SolverSettings::default()
+                };
+                let mut eq = PressureEquation::default();
+                assemble(&input(&b, &settings), blocks, &mut eq);
+                let m = &eq.matrix;
+                assert_eq!(m.rows(), 24 * 15);
+                for r in 0..m.rows() {
+                    let range = m.row_offsets[r]..m.row_offsets[r + 1];
+                    let cols = &m.columns[range.clone()];
+                    assert!(cols.windows(2).all(|w| w[0] < w[1]), "row {r}: {cols:?}");
+                    assert_eq!(m.columns[m.diagonal[r]] as usize, r);
+                    for (k, &c) in cols.iter().enumerate() {
+                        let back = entry(m, c as usize, r as u32).expect("mirror entry");
+                        assert_eq!(back, m.values[range.start + k], "{laplacian:?} ({r}, {c})");
+                    }
+                }
+            }
+        }
+    }
+
+    /// A free-surface neighbour is a Dirichlet `P = 0`: no column, but its
+    /// coefficient stays on the diagonal, so rows next to the surface are
+    /// strictly diagonally dominant and interior rows sum to zero.
+    #[test]
+    fn surface_neighbours_stay_on_the_diagonal_only() {
+        let b = block(0.01);
+        let settings = SolverSettings::default();
+        let mut eq = PressureEquation::default();
+        assemble(&input(&b, &settings), 1, &mut eq);
+        let m = &eq.matrix;
+        for (i, &u) in eq.unknown_of.iter().enumerate() {
+            if b.conditions[i] != PressureCondition::Interior {
+                assert_eq!(u, NOT_UNKNOWN);
+                continue;
+            }
+            let u = u as usize;
+            let range = m.row_offsets[u]..m.row_offsets[u + 1];
+            let row_sum: f64 = m.values[range].iter().sum();
+            let surface_weight: f64 = b
+                .list
+                .of(i)
+                .iter()
+                .filter(|&&j| b.conditions[j as usize] == PressureCondition::FreeSurface)
+                .map(|&j| {
+                    let r = (b.positions[j as usize] - b.positions[i]).length();
+                    laplacian_coefficient(settings.laplacian, r, &b.constants)
+                })
+                .sum();
+            assert!(
+                (row_sum - surface_weight).abs() <= 1e-9 * m.values[m.diagonal[u]],
+                "particle {i}: row sum {row_sum}, surface neighbours {surface_weight}"
+            );
+        }
+    }
+
+    /// `A P` equals `-<∇²P>` of the operators module for any pressure with
+    /// the surface at zero.
+    #[test]
+    fn the_matrix_applies_the_operators_laplacian() {
+        let b = block(0.01);
+        let settings = SolverSettings::default();
+        let mut eq = PressureEquation::default();
+        assemble(&input(&b, &settings), 2, &mut eq);
+        let pressure: Vec<f64> = b
+            .positions
+            .iter()
+            .zip(&b.conditions)
+            .map(|(p, c)| {
+                if *c == PressureCondition::Interior {
+                    1000.0 + 3e4 * p.y + 5e4 * (p.x * 30.0).sin()
+                } else {
+                    0.0
+                }
+            })
+            .collect();
+        let x: Vec<f64> = {
+            let mut x = vec![0.0; eq.matrix.rows()];
+            for (i, &u) in eq.unknown_of.iter().enumerate() {
+                if u != NOT_UNKNOWN {
+                    x[u as usize] = pressure[i];
+                }
+            }
+            x
+        };
+        let mut y = vec![0.0; x.len()];
+        eq.matrix.multiply(&x, &mut y);
+        for (i, &u) in eq.unknown_of.iter().enumerate() {
+            if u == NOT_UNKNOWN {
+                continue;
+            }
+            let lap = laplacian_at(
+                i,
+                &b.positions,
+                &pressure,
+                &b.list,
+                &b.constants.laplacian,
+                |_| true,
+            );
+            let scale = y[u as usize].abs().max(lap.abs()).max(1.0);
+            assert!(
+                (y[u as usize] + lap).abs() < 1e-9 * scale,
+                "particle {i}: A P = {}, Laplacian {lap}",
+                y[u as usize]
+            );
+        }
+    }
+
+    #[test]
+    fn sources_have_the_sign_of_compression() {
+        // Uniform compression u = -0.1 (x, y): ∇·u = -0.2 1/s, so every
+        // velocity source gives positive pressure (`-b > 0`) inside.
+        let b = block(0.01);
+        let interior = (0..b.positions.len())
+            .find(|&i| {
+                let p = b.positions[i] / 0.01;
+                (p.x - 12.0).abs() < 0.1 && (p.y - 6.0).abs() < 0.1
+            })
+            .expect("an interior particle");
+        for source in [PressureSource::HigherOrder, PressureSource::Mixed] {
+            let settings = SolverSettings {
+                pressure_source: source,
+                error_compensation: false,
+                mixed_source_weight: 0.0,
+                ..SolverSettings::default()
+            };
+            let b_i = source_term(interior, &input(&b, &settings));
+            // The divergence model is exact on the lattice: ∇·u = -0.2.
+            // HS: `Dn/Dt = 0.1 Σ r_e/r = 0.1 (n0 + N)` (N = 12 neighbours),
+            // so its source is `(n0 + N)/(2 n0)` = 1.42 times that.
+            let nd = &b.constants.number_density;
+            let expected = 1000.0 / 1e-3
+                * -0.2
+                * match source {
+                    PressureSource::HigherOrder => {
+                        (nd.n0 + nd.neighbour_count as f64) / (2.0 * nd.n0)
+                    }
+                    _ => 1.0,
+                };
+            assert!(
+                (b_i / expected - 1.0).abs() < 1e-9,
+                "{source:?}: b = {b_i}, expected {expected}"
+            );
+        }
+    }
+}

@@ -1,0 +1,165 @@
+//! The solver's settings: one struct, read straight from a case file's
+//! `[solver]` table (serde), validated by `case`, handed to [`Simulation`].
+//!
+//! [`Simulation`]: super::Simulation
+
+use serde::{Deserialize, Serialize};
+
+/// Source term of the pressure Poisson equation (the right-hand side of
+/// `<∇²P>_i = b_i`).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum PressureSource {
+    /// Koshizuka & Oka (1996), the source paper's Eq. 12: particle number
+    /// density deviation, `b_i = -r (ρ/Δt²) (n*_i - n0)/n0`, `r` the
+    /// source relaxation.
+    #[default]
+    Density,
+    /// Khayyer & Gotoh (2009) higher-order source (HS): the analytic rate of
+    /// change of the number density, `b_i = (ρ/(n0 Δt)) Σ_j (r_e/r_ij³) r_ij·u*_ij`,
+    /// with the error-compensating terms of Khayyer & Gotoh (2011) (ECS)
+    /// when [`SolverSettings::error_compensation`] is set.
+    HigherOrder,
+    /// Tanaka & Masunaga (2010), Lee et al. (2011): velocity divergence
+    /// plus a weighted density deviation,
+    /// `b_i = (1-γ) (ρ/Δt) <∇·u*>_i - γ (ρ/Δt²) (n*_i - n0)/n0`,
+    /// γ = [`SolverSettings::mixed_source_weight`].
+    Mixed,
+}
+
+/// Laplacian model of the pressure equation.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum LaplacianModel {
+    /// Koshizuka & Oka (1996), Eq. 10: `(2d/(λ n0)) Σ_j (φ_j - φ_i) w(r_ij)`.
+    #[default]
+    Standard,
+    /// Khayyer & Gotoh (2010) higher-order Laplacian (HL), 2D, for
+    /// `w = r_e/r - 1`: `(1/n0) Σ_j (φ_j - φ_i) (∂²w/∂r² - (1/r) ∂w/∂r)
+    /// = (1/n0) Σ_j (φ_j - φ_i) 3 r_e/r_ij³`.
+    HigherOrder,
+}
+
+/// How free-surface (Dirichlet, `P = 0`) particles are found.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum SurfaceDetection {
+    /// The source paper's: `n*_i < β n0`.
+    #[default]
+    NumberDensity,
+    /// `n*_i < β n0` and, besides, a one-sided neighbourhood: the
+    /// weighted neighbour centroid lies more than
+    /// [`SolverSettings::surface_centroid_offset`] `l0` from the particle
+    /// (the particle-centroid deviation of Xu & Jin 2016, as PolyMPS has
+    /// it). An interior particle whose number density is low only because
+    /// its neighbours are disordered keeps its equation.
+    NeighbourDistribution,
+}
+
+/// Numerical settings of the method: the `[solver]` table of a case file.
+/// Defaults: the source paper's Table 1 and Koshizuka's sample code (see
+/// `docs/pressure.md` for what each scheme measured).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SolverSettings {
+    /// Initial particle spacing `l0`, m.
+    pub l0: f64,
+    /// Courant number `C`: `Δt ≤ C l0 / u_max`.
+    pub courant: f64,
+    /// Largest time step, s.
+    pub max_dt: f64,
+    /// Interaction radius for number density, gradient and source terms, in units of `l0`.
+    pub radius_number_density: f64,
+    /// Interaction radius for the Laplacian, in units of `l0`.
+    pub radius_laplacian: f64,
+    /// Source term of the pressure equation.
+    pub pressure_source: PressureSource,
+    /// Khayyer & Gotoh's (2011) error-compensating terms (ECS) on the
+    /// higher-order source.
+    pub error_compensation: bool,
+    /// γ of the mixed source, dimensionless (Tanaka & Masunaga 2010: 0.01).
+    pub mixed_source_weight: f64,
+    /// Factor on the density source (Koshizuka's sample code: 0.2; the paper: 1).
+    pub source_relaxation: f64,
+    /// Laplacian model of the pressure equation.
+    pub laplacian: LaplacianModel,
+    /// Sound speed c, m/s, of the compressibility term `P_i/(c² Δt²)` on
+    /// the pressure equation's diagonal (compressibility `κ = 1/(ρ c²)`);
+    /// 0: incompressible. Water's 1490.7 m/s (Koshizuka's sample code's
+    /// κ = 0.45e-9 1/Pa at 1000 kg/m³) is about 4e-5 of the diagonal at
+    /// Δt = 1 ms and does nothing; an artificial sound speed of some 10-30
+    /// m/s makes the equation act like an equation of state for density
+    /// errors faster than `l0/c`.
+    pub sound_speed: f64,
+    /// Free-surface detection.
+    pub surface_detection: SurfaceDetection,
+    /// Free-surface (Dirichlet) threshold β: a fluid particle with `n* < β n0` may be free surface.
+    pub surface_threshold: f64,
+    /// The same threshold for wall and body-surface particles. Their solid
+    /// side is always full, so water standing a little off the wall lowers
+    /// their `n*` by a few percent without exposing them to air.
+    pub solid_surface_threshold: f64,
+    /// Neighbour-centroid offset, in `l0`, beyond which a particle under
+    /// the number-density threshold is free surface
+    /// ([`SurfaceDetection::NeighbourDistribution`]).
+    pub surface_centroid_offset: f64,
+    /// Relative residual at which the pressure solve has converged.
+    pub ppe_tolerance: f64,
+    /// Pressure-solve iterations always done.
+    pub ppe_min_iterations: usize,
+    /// Pressure-solve iterations at most.
+    pub ppe_max_iterations: usize,
+    /// A step whose final relative residual is above this fails (the solve diverged).
+    pub ppe_failure_residual: f64,
+    /// Particles closer than this (units of `l0`) that approach each other collide.
+    pub collision_distance: f64,
+    /// Restitution coefficient of the collision model.
+    pub restitution: f64,
+    /// Clamp negative pressures to zero after the solve.
+    pub clamp_negative_pressure: bool,
+    /// Pressure gradient with the first-order corrective matrix (GC) for
+    /// interior fluid particles whose neighbourhood is nearly full; false:
+    /// the paper's plain stabilised form everywhere.
+    pub gradient_correction: bool,
+    /// Fill (determinant of the neighbourhood matrix over the lattice's) from
+    /// which the correction applies; below it the plain form is kept.
+    pub gradient_correction_min_fill: f64,
+    /// Fluid particles that leave the domain are deleted and counted
+    /// instead of failing the run; solid particles leaving it still fail.
+    pub remove_escaped_fluid: bool,
+    /// Solver threads (0: as many as the machine has).
+    pub threads: usize,
+}
+
+impl Default for SolverSettings {
+    fn default() -> Self {
+        Self {
+            l0: 0.01,
+            courant: 0.2,
+            max_dt: 1e-3,
+            radius_number_density: 2.1,
+            radius_laplacian: 4.0,
+            pressure_source: PressureSource::default(),
+            error_compensation: true,
+            mixed_source_weight: 0.01,
+            source_relaxation: 0.2,
+            laplacian: LaplacianModel::default(),
+            sound_speed: 1490.7,
+            surface_detection: SurfaceDetection::default(),
+            surface_threshold: 0.97,
+            solid_surface_threshold: 0.90,
+            surface_centroid_offset: 0.2,
+            ppe_tolerance: 1e-6,
+            ppe_min_iterations: 10,
+            ppe_max_iterations: 100,
+            ppe_failure_residual: 1e-2,
+            collision_distance: 0.5,
+            restitution: 0.2,
+            clamp_negative_pressure: true,
+            gradient_correction: true,
+            gradient_correction_min_fill: 0.9,
+            remove_escaped_fluid: false,
+            threads: 0,
+        }
+    }
+}

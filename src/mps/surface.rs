@@ -1,0 +1,195 @@
+//! Free-surface detection and the boundary conditions of the pressure
+//! equation (the paper's step 3).
+
+use glam::DVec2;
+use rayon::prelude::*;
+
+use super::kernel::KernelConstants;
+use super::neighbours::NeighbourList;
+use super::operators::centroid_offset;
+use super::particles::{ParticleKind, PressureCondition};
+use super::settings::{SolverSettings, SurfaceDetection};
+
+/// Sets every particle's [`PressureCondition`] for the coming solve and
+/// returns the number of free-surface particles:
+/// 1. particles outside the equation (dummies, body interior) are excluded;
+/// 2. a particle is free surface when `n*_i < β n0` (β the fluid's or the
+///    solids' threshold) and, with [`SurfaceDetection::NeighbourDistribution`],
+///    for fluid, also its weighted neighbour centroid lies at least
+///    `surface_centroid_offset · l0` off the particle (Xu & Jin 2016): a
+///    particle whose number density is low only because its neighbours are
+///    disordered has them all round it and keeps its equation;
+/// 3. every group of interior particles not connected, through Laplacian
+///    neighbours, to a free-surface particle is excluded: its equations
+///    would be singular (Koshizuka's sample code does the same).
+#[allow(clippy::too_many_arguments)]
+pub fn set_boundary_conditions(
+    kinds: &[ParticleKind],
+    positions: &[DVec2],
+    number_density: &[f64],
+    neighbours: &NeighbourList,
+    constants: &KernelConstants,
+    settings: &SolverSettings,
+    conditions: &mut [PressureCondition],
+) -> usize {
+    let n0 = constants.number_density.n0;
+    let fluid_threshold = settings.surface_threshold * n0;
+    let solid_threshold = settings.solid_surface_threshold * n0;
+    let centroid_limit = match settings.surface_detection {
+        SurfaceDetection::NumberDensity => None,
+        SurfaceDetection::NeighbourDistribution => {
+            Some(settings.surface_centroid_offset * settings.l0)
+        }
+    };
+    conditions.par_iter_mut().enumerate().for_each(|(i, c)| {
+        let k = kinds[i];
+        *c = if !k.in_pressure_equation() {
+            PressureCondition::Excluded
+        } else if k.is_solid() {
+            if number_density[i] < solid_threshold {
+                PressureCondition::FreeSurface
+            } else {
+                PressureCondition::Interior
+            }
+        } else if number_density[i] >= fluid_threshold {
+            PressureCondition::Interior
+        } else {
+            let one_sided = centroid_limit.is_none_or(|limit| {
+                let offset = centroid_offset(
+                    i,
+                    positions,
+                    number_density[i],
+                    neighbours,
+                    &constants.number_density,
+                );
+                offset.length() >= limit
+            });
+            if one_sided {
+                PressureCondition::FreeSurface
+            } else {
+                PressureCondition::Interior
+            }
+        };
+    });
+    let radius2 = constants.laplacian.radius * constants.laplacian.radius;
+    let mut reached: Vec<bool> = conditions
+        .iter()
+        .map(|c| *c == PressureCondition::FreeSurface)
+        .collect();
+    let mut stack: Vec<u32> = (0..conditions.len() as u32)
+        .filter(|&i| reached[i as usize])
+        .collect();
+    let surface = stack.len();
+    while let Some(i) = stack.pop() {
+        let i = i as usize;
+        let xi = positions[i];
+        for &j in neighbours.of(i) {
+            let j = j as usize;
+            if !reached[j]
+                && conditions[j] == PressureCondition::Interior
+                && (positions[j] - xi).length_squared() < radius2
+            {
+                reached[j] = true;
+                stack.push(j as u32);
+            }
+        }
+    }
+    for (c, r) in conditions.iter_mut().zip(&reached) {
+        if *c == PressureCondition::Interior && !r {
+            *c = PressureCondition::Excluded;
+        }
+    }
+    surface
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::mps::neighbours::{Aabb, CellGrid};
+    use crate::mps::operators::number_density as number_density_of;
+
+    /// A 30×20 block of fluid, disordered by up to ±0.15 l0 below its top
+    /// rows: with number density alone, some interior particles fall under
+    /// β n0 and are taken for surface; the centroid test keeps them.
+    #[test]
+    fn the_centroid_test_keeps_disordered_interior_particles() {
+        let l0 = 0.01;
+        let (nx, ny) = (30usize, 20usize);
+        let positions: Vec<DVec2> = (0..ny)
+            .flat_map(|j| (0..nx).map(move |i| (i, j)))
+            .enumerate()
+            .map(|(k, (i, j))| {
+                let p = DVec2::new(i as f64 * l0, j as f64 * l0);
+                if j + 2 < ny {
+                    let a = ((k * 7919) % 1000) as f64 / 1000.0 - 0.5;
+                    let b = ((k * 104_729) % 1000) as f64 / 1000.0 - 0.5;
+                    p + DVec2::new(a, b) * (0.3 * l0)
+                } else {
+                    p
+                }
+            })
+            .collect();
+        let constants = KernelConstants::new(l0, 2.1 * l0, 4.0 * l0);
+        let mut grid = CellGrid::new(
+            Aabb {
+                min: DVec2::splat(-1.0),
+                max: DVec2::splat(1.0),
+            },
+            constants.max_radius(),
+        );
+        grid.rebuild(&positions);
+        let mut list = NeighbourList::default();
+        grid.neighbour_list(&positions, constants.max_radius(), &mut list);
+        let kinds = vec![ParticleKind::Fluid; positions.len()];
+        let mut n = vec![0.0; positions.len()];
+        number_density_of(
+            &positions,
+            &list,
+            constants.number_density.radius,
+            |_| true,
+            &mut n,
+        );
+        let deep = |i: usize| {
+            let p = positions[i] / l0;
+            p.x > 3.5 && p.x < nx as f64 - 4.5 && p.y > 3.5 && p.y < ny as f64 - 5.5
+        };
+        let flagged = |detection| {
+            let settings = SolverSettings {
+                l0,
+                surface_detection: detection,
+                ..SolverSettings::default()
+            };
+            let mut conditions = vec![PressureCondition::Excluded; positions.len()];
+            set_boundary_conditions(
+                &kinds,
+                &positions,
+                &n,
+                &list,
+                &constants,
+                &settings,
+                &mut conditions,
+            );
+            let deep_surface = (0..positions.len())
+                .filter(|&i| deep(i) && conditions[i] == PressureCondition::FreeSurface)
+                .count();
+            let top_surface = (0..positions.len())
+                .filter(|&i| {
+                    let p = positions[i] / l0;
+                    p.y > ny as f64 - 1.5 && p.x > 2.5 && p.x < nx as f64 - 3.5
+                })
+                .all(|i| conditions[i] == PressureCondition::FreeSurface);
+            (deep_surface, top_surface)
+        };
+        let (plain_deep, plain_top) = flagged(SurfaceDetection::NumberDensity);
+        let (centroid_deep, centroid_top) = flagged(SurfaceDetection::NeighbourDistribution);
+        assert!(
+            plain_top && centroid_top,
+            "the top row is surface either way"
+        );
+        assert!(
+            plain_deep > 10,
+            "number density alone flags {plain_deep} deep particles"
+        );
+        assert_eq!(centroid_deep, 0, "the centroid test flags {centroid_deep}");
+    }
+}
