@@ -6,10 +6,12 @@
 //! - [`run`]: a simulation with probes, CSV streaming and the summary.
 //! - [`app`]: the Bevy plugin, headless runner and sandbox window.
 //! - [`bench`]: the solver benchmark.
+//! - [`signal`]: moving means and the noise figure of probe signals.
 
 pub mod app;
 pub mod bench;
 pub mod case;
 pub mod mps;
 pub mod run;
+pub mod signal;
 pub mod vtk;

@@ -12,6 +12,7 @@ use serde::Serialize;
 use crate::case::{CaseError, CaseFile, build_scene};
 use crate::mps::probes::Probe;
 use crate::mps::{ParticleKind, SimError, Simulation, StepStats};
+use crate::signal::{NoiseFigure, noise_figure};
 use crate::vtk;
 
 /// Why a run could not start or go on.
@@ -93,6 +94,16 @@ pub struct ProbeExtremes {
     pub max: f64,
     /// Time of the largest value, s.
     pub time_of_max: f64,
+    /// For pressures and the body force: the noise (RMS of raw minus a
+    /// centred moving mean, `output.noise_window` wide) and the extremes
+    /// of the moving mean, in the column's unit.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub noise: Option<NoiseFigure>,
+}
+
+/// Whether a column is a pressure or a force, whose noise the summary reports.
+pub fn is_noisy_quantity(column: &str) -> bool {
+    column.ends_with("[Pa]") || column.ends_with("[N/m]")
 }
 
 /// Pressure-solve statistics over the run.
@@ -216,6 +227,7 @@ impl Run {
                 min: f64::INFINITY,
                 max: f64::NEG_INFINITY,
                 time_of_max: 0.0,
+                noise: None,
             })
             .collect();
         let wedge = sim.body().map(|b| WedgeTracker {
@@ -444,6 +456,25 @@ impl Run {
         Ok(())
     }
 
+    /// Each column's extremes, with the noise figure of pressures and forces.
+    pub fn probe_extremes(&self) -> Vec<ProbeExtremes> {
+        let rows = &self.history.rows;
+        let times: Vec<f64> = rows.iter().map(|r| r[0]).collect();
+        let window = self.case.output.noise_window;
+        self.extremes
+            .iter()
+            .enumerate()
+            .map(|(k, e)| {
+                let mut e = e.clone();
+                if is_noisy_quantity(&e.column) {
+                    let values: Vec<f64> = rows.iter().map(|r| r[k + 1]).collect();
+                    e.noise = Some(noise_figure(&times, &values, window));
+                }
+                e
+            })
+            .collect()
+    }
+
     /// The summary of the run so far, with `status`.
     pub fn summary(&self, status: &str) -> Summary {
         let p = self.sim.particles();
@@ -462,7 +493,7 @@ impl Run {
                 dummy_wall: p.count(ParticleKind::DummyWall),
                 body: p.count(ParticleKind::BodySurface) + p.count(ParticleKind::BodyInterior),
             },
-            probes: self.extremes.clone(),
+            probes: self.probe_extremes(),
             ppe: self.ppe.clone(),
             wedge: self.wedge.map(|w| WedgeSummary {
                 impact_velocity: w.impact_velocity,

@@ -15,8 +15,9 @@ use egui_plot::{Legend, Line, Plot, PlotPoints};
 use super::render::{COLOUR_BAR_HEIGHT, ColourField, ColourSettings, SceneView, viridis};
 use super::{DropRequest, SceneRebuilt, SimClock, SimCommand, SimRun, SimStatus};
 use crate::case::{CaseFile, MotionType};
-use crate::mps::LiveSettings;
+use crate::mps::{LaplacianModel, LiveSettings, PressureSource, SurfaceDetection};
 use crate::run::Run;
+use crate::signal::moving_mean;
 
 /// Most points drawn per plotted line.
 const PLOT_POINTS: usize = 2000;
@@ -37,6 +38,12 @@ pub struct PanelState {
     pub radius_number_density: f64,
     /// Laplacian radius, in l0 (applies on reset).
     pub radius_laplacian: f64,
+    /// Pressure-equation source term (applies on reset).
+    pub pressure_source: PressureSource,
+    /// Laplacian model (applies on reset).
+    pub laplacian: LaplacianModel,
+    /// Free-surface detection (applies on reset).
+    pub surface_detection: SurfaceDetection,
     /// Write VTK snapshots.
     pub vtk_enabled: bool,
     /// VTK interval, s.
@@ -66,6 +73,9 @@ impl PanelState {
             l0: 0.0,
             radius_number_density: 0.0,
             radius_laplacian: 0.0,
+            pressure_source: PressureSource::default(),
+            laplacian: LaplacianModel::default(),
+            surface_detection: SurfaceDetection::default(),
             vtk_enabled: false,
             vtk_interval: 0.01,
             vtk_dir: None,
@@ -95,6 +105,9 @@ impl PanelState {
         self.l0 = case.solver.l0;
         self.radius_number_density = case.solver.radius_number_density;
         self.radius_laplacian = case.solver.radius_laplacian;
+        self.pressure_source = case.solver.pressure_source;
+        self.laplacian = case.solver.laplacian;
+        self.surface_detection = case.solver.surface_detection;
     }
 
     /// The running case with the live settings folded in (what "Save case" writes).
@@ -413,11 +426,60 @@ fn solver_section(ui: &mut egui::Ui, p: &mut PanelParams, state: &mut PanelState
                 egui::Slider::new(&mut state.radius_laplacian, 1.5..=6.0)
                     .text("r_e lap / l0 (applies on reset)"),
             );
+            egui::ComboBox::from_label("PPE source (applies on reset)")
+                .selected_text(format!("{:?}", state.pressure_source))
+                .show_ui(ui, |ui| {
+                    for (value, hover) in [
+                        (
+                            PressureSource::Density,
+                            "Number-density deviation (the paper, Eq. 12)",
+                        ),
+                        (
+                            PressureSource::HigherOrder,
+                            "Khayyer & Gotoh 2009 HS, with ECS (2011)",
+                        ),
+                        (
+                            PressureSource::Mixed,
+                            "Velocity divergence + γ density deviation (Tanaka & Masunaga 2010)",
+                        ),
+                    ] {
+                        ui.selectable_value(
+                            &mut state.pressure_source,
+                            value,
+                            format!("{value:?}"),
+                        )
+                        .on_hover_text(hover);
+                    }
+                });
+            egui::ComboBox::from_label("Laplacian (applies on reset)")
+                .selected_text(format!("{:?}", state.laplacian))
+                .show_ui(ui, |ui| {
+                    for value in [LaplacianModel::Standard, LaplacianModel::HigherOrder] {
+                        ui.selectable_value(&mut state.laplacian, value, format!("{value:?}"));
+                    }
+                });
+            egui::ComboBox::from_label("Free surface (applies on reset)")
+                .selected_text(format!("{:?}", state.surface_detection))
+                .show_ui(ui, |ui| {
+                    for value in [
+                        SurfaceDetection::NumberDensity,
+                        SurfaceDetection::NeighbourDistribution,
+                    ] {
+                        ui.selectable_value(
+                            &mut state.surface_detection,
+                            value,
+                            format!("{value:?}"),
+                        );
+                    }
+                });
             if ui.button("Apply and reset").clicked() {
                 let mut case = state.case_with_live(&p.run.0);
                 case.solver.l0 = state.l0;
                 case.solver.radius_number_density = state.radius_number_density;
                 case.solver.radius_laplacian = state.radius_laplacian;
+                case.solver.pressure_source = state.pressure_source;
+                case.solver.laplacian = state.laplacian;
+                case.solver.surface_detection = state.surface_detection;
                 load_modified(p, state, case);
             }
         });
@@ -536,6 +598,55 @@ fn series(run: &Run, column: usize) -> Vec<[f64; 2]> {
         .collect()
 }
 
+/// The column's centred moving mean over the case's noise window, at the
+/// points [`series`] draws (smoothed over every row, then thinned).
+fn smoothed_series(run: &Run, column: usize) -> Vec<[f64; 2]> {
+    let rows = &run.history().rows;
+    let times: Vec<f64> = rows.iter().map(|r| r[0]).collect();
+    let values: Vec<f64> = rows
+        .iter()
+        .map(|r| r.get(column).copied().unwrap_or(0.0))
+        .collect();
+    let smoothed = moving_mean(&times, &values, run.case().output.noise_window);
+    let stride = rows.len().div_ceil(PLOT_POINTS).max(1);
+    let mut points: Vec<[f64; 2]> = times
+        .iter()
+        .zip(&smoothed)
+        .step_by(stride)
+        .map(|(t, v)| [*t, *v])
+        .collect();
+    if let (Some(t), Some(v)) = (times.last(), smoothed.last())
+        && points.last().is_some_and(|p| p[0] != *t)
+    {
+        points.push([*t, *v]);
+    }
+    points
+}
+
+/// A raw signal drawn faint with its moving mean over it, in one colour.
+fn raw_and_smoothed(plot: &mut egui_plot::PlotUi, run: &Run, column: usize, name: &str, k: usize) {
+    const COLOURS: [egui::Color32; 6] = [
+        egui::Color32::from_rgb(31, 119, 180),
+        egui::Color32::from_rgb(255, 127, 14),
+        egui::Color32::from_rgb(44, 160, 44),
+        egui::Color32::from_rgb(214, 39, 40),
+        egui::Color32::from_rgb(148, 103, 189),
+        egui::Color32::from_rgb(140, 86, 75),
+    ];
+    let colour = COLOURS[k % COLOURS.len()];
+    let faint = egui::Color32::from_rgba_unmultiplied(colour.r(), colour.g(), colour.b(), 60);
+    plot.line(
+        Line::new(name, PlotPoints::from(series(run, column)))
+            .color(faint)
+            .width(1.0),
+    );
+    plot.line(
+        Line::new(name, PlotPoints::from(smoothed_series(run, column)))
+            .color(colour)
+            .width(2.0),
+    );
+}
+
 fn plots_section(ui: &mut egui::Ui, run: &Run) {
     egui::CollapsingHeader::new("Plots")
         .default_open(true)
@@ -545,14 +656,17 @@ fn plots_section(ui: &mut egui::Ui, run: &Run) {
                 .filter(|&c| h.columns[c].starts_with('P') && h.columns[c].ends_with("[Pa]"))
                 .collect();
             if !pressure.is_empty() {
-                ui.label("Probe pressure [Pa] vs t [s]");
+                ui.label(format!(
+                    "Probe pressure [Pa] vs t [s]: raw (faint) and its {:.1} ms moving mean",
+                    run.case().output.noise_window * 1e3
+                ));
                 Plot::new("pressure")
                     .height(125.0)
                     .legend(Legend::default())
                     .show(ui, |plot| {
-                        for &c in &pressure {
+                        for (k, &c) in pressure.iter().enumerate() {
                             let name = h.columns[c].trim_end_matches("[Pa]").to_string();
-                            plot.line(Line::new(name, PlotPoints::from(series(run, c))));
+                            raw_and_smoothed(plot, run, c, &name, k);
                         }
                     });
             }
@@ -565,7 +679,11 @@ fn plots_section(ui: &mut egui::Ui, run: &Run) {
                     if let Some(c) = h.column(prefix) {
                         ui.label(title);
                         Plot::new(prefix).height(100.0).show(ui, |plot| {
-                            plot.line(Line::new(prefix, PlotPoints::from(series(run, c))));
+                            if prefix == "wedge_fy" {
+                                raw_and_smoothed(plot, run, c, prefix, 0);
+                            } else {
+                                plot.line(Line::new(prefix, PlotPoints::from(series(run, c))));
+                            }
                         });
                     }
                 }
