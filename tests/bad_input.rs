@@ -173,3 +173,32 @@ fn unwritable_output_folder_is_named() {
         "{stderr}"
     );
 }
+
+#[test]
+fn unknown_pressure_scheme_names_the_key_and_the_choices() {
+    let e = error_of(BASE, &["solver.pressure_source=divergence"]);
+    assert!(
+        e.contains("solver.pressure_source")
+            && e.contains("density")
+            && e.contains("higher_order")
+            && e.contains("mixed"),
+        "{e}"
+    );
+    let e = error_of(BASE, &["solver.laplacian=fourth_order"]);
+    assert!(
+        e.contains("solver.laplacian") && e.contains("standard"),
+        "{e}"
+    );
+    let e = error_of(BASE, &["solver.surface_detection=auto"]);
+    assert!(
+        e.contains("solver.surface_detection") && e.contains("neighbour_distribution"),
+        "{e}"
+    );
+    let e = error_of(BASE, &["solver.mixed_source_weight=1.5"]);
+    assert!(
+        e.contains("solver.mixed_source_weight") && e.contains("≤ 1"),
+        "{e}"
+    );
+    let e = error_of(BASE, &["solver.sound_speed=-3"]);
+    assert!(e.contains("solver.sound_speed") && e.contains("0 ≤"), "{e}");
+}

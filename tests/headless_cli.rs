@@ -96,7 +96,9 @@ fn unconverged_pressure_solves_are_reported_but_not_fatal() {
     let out = tempfile::tempdir().expect("temp dir");
     let dir = out.path().to_str().expect("utf-8 path");
     // Two CG iterations leave the residual above 1e-6 but below the
-    // failure threshold: the run completes and says so.
+    // failure threshold: the run completes and says so. (With the paper's
+    // source and Laplacian radius; the case's mixed source starts from a
+    // residual above 1 after two iterations, which fails the run.)
     let r = mps_lab(&[
         "--no-window",
         "--quiet",
@@ -104,6 +106,10 @@ fn unconverged_pressure_solves_are_reported_but_not_fatal() {
         "cases/hydrostatic.toml",
         "--until",
         "0.02",
+        "--set",
+        "solver.pressure_source=density",
+        "--set",
+        "solver.radius_laplacian=4.0",
         "--set",
         "solver.ppe_min_iterations=0",
         "--set",

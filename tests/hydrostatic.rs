@@ -1,10 +1,11 @@
-//! Still water settles to hydrostatic pressure (VALIDATION.md §1).
+//! Still water settles to hydrostatic pressure (`docs/validation.md` §1).
 //!
 //! `cases/hydrostatic.toml`: water H = 0.3 m deep in a 0.4 m tank, l0 = 0.01 m
-//! (30 particle layers), Δt ≤ 1 ms, run 1.5 s. Checks: the bottom-centre pressure
-//! averaged over the last 0.2 s is within 3% of ρ g H; the RMS deviation of
-//! the particle pressures from ρ g (H - y) over the interior fluid, relative
-//! to ρ g H, stays below a bound; no particle leaves the tank.
+//! (30 particle layers), run 1.5 s, at Δt ≤ 1 ms and at Δt ≤ 0.25 ms: a
+//! finer step must not make the pressure noisier. Checks: the bottom-centre
+//! pressure averaged over the last 0.2 s is within 1% of ρ g H; the RMS
+//! deviation of the particle pressures from ρ g (H - y) over the interior
+//! fluid, relative to ρ g H, at most 3%; no particle leaves the tank.
 
 mod common;
 
@@ -12,11 +13,16 @@ use mps_lab::case::CaseFile;
 use mps_lab::mps::{ParticleKind, PressureCondition};
 use mps_lab::run::Run;
 
-#[test]
-fn hydrostatic_tank_settles_to_rho_g_h() {
+/// Settles the tank at `max_dt` (s) and checks it; the measured figures
+/// for this case's schemes (mixed source, neighbour-distribution surface,
+/// Laplacian radius 2.1 l0) are in each test's comment.
+fn settles_to_rho_g_h(max_dt: f64) {
     let case = CaseFile::load(
         "cases/hydrostatic.toml".as_ref(),
-        &[common::TWO_THREADS.to_string()],
+        &[
+            common::TWO_THREADS.to_string(),
+            format!("solver.max_dt={max_dt}"),
+        ],
     )
     .expect("case loads");
     let rho = case.fluid.density;
@@ -59,22 +65,18 @@ fn hydrostatic_tank_settles_to_rho_g_h() {
     let error = mean_bottom / expected - 1.0;
     let rms = rms_samples.iter().sum::<f64>() / rms_samples.len() as f64;
     println!(
-        "bottom pressure over the last 0.2 s: {mean_bottom:.1} Pa vs rho g H = {expected:.1} Pa ({:+.2}%); \
+        "max_dt {max_dt} s: bottom pressure over the last 0.2 s: {mean_bottom:.1} Pa vs rho g H = {expected:.1} Pa ({:+.2}%); \
          RMS deviation from rho g (H - y): {:.2}% of rho g H",
         error * 100.0,
         rms * 100.0
     );
     assert!(
-        error.abs() < 0.03,
+        error.abs() < 0.01,
         "bottom pressure off by {:.2}%",
         error * 100.0
     );
-    // A classic MPS pressure field is noisy, and the more so the smaller Δt
-    // (the source term scales as ρ/Δt²): measured here 9-11% at Δt = 1 ms
-    // (35% at 0.5 ms). The bound is that with margin, so a regression in the
-    // pressure solve shows.
     assert!(
-        rms < 0.20,
+        rms <= 0.03,
         "RMS pressure noise {:.1}% of rho g H",
         rms * 100.0
     );
@@ -90,4 +92,16 @@ fn hydrostatic_tank_settles_to_rho_g_h() {
             );
         }
     }
+}
+
+/// Measured: RMS 0.55%, bottom -0.60% (the paper's density source: 9-10%).
+#[test]
+fn hydrostatic_tank_settles_at_1_ms() {
+    settles_to_rho_g_h(1e-3);
+}
+
+/// Measured: RMS 1.2%, bottom -0.30% (the paper's density source: 58%).
+#[test]
+fn hydrostatic_tank_settles_at_0_25_ms() {
+    settles_to_rho_g_h(2.5e-4);
 }

@@ -1,6 +1,6 @@
 //! A 30° wedge entering still water at a constant V = 1 m/s
 //! (`cases/wedge30_constant_velocity.toml`), against Wagner's (1932)
-//! similarity theory (`/work/shared/reference/VALIDATION.md` §3):
+//! similarity theory (`docs/validation.md` §3):
 //! `F/(ρ V³ t) = (π³/4) cot²β = 23.26`, `Cp_max = ((π/2) cot β)² = 7.40`,
 //! `c(t) = (π/2) V t cot β`, t from the keel touching the water.
 //!

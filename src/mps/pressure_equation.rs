@@ -442,7 +442,10 @@ mod tests {
     #[test]
     fn surface_neighbours_stay_on_the_diagonal_only() {
         let b = block(0.01);
-        let settings = SolverSettings::default();
+        let settings = SolverSettings {
+            sound_speed: 0.0,
+            ..SolverSettings::default()
+        };
         let mut eq = PressureEquation::default();
         assemble(&input(&b, &settings), 1, &mut eq);
         let m = &eq.matrix;
@@ -476,7 +479,10 @@ mod tests {
     #[test]
     fn the_matrix_applies_the_operators_laplacian() {
         let b = block(0.01);
-        let settings = SolverSettings::default();
+        let settings = SolverSettings {
+            sound_speed: 0.0,
+            ..SolverSettings::default()
+        };
         let mut eq = PressureEquation::default();
         assemble(&input(&b, &settings), 2, &mut eq);
         let pressure: Vec<f64> = b
@@ -557,6 +563,37 @@ mod tests {
             assert!(
                 (b_i / expected - 1.0).abs() < 1e-9,
                 "{source:?}: b = {b_i}, expected {expected}"
+            );
+        }
+    }
+
+    /// The sound speed adds exactly `1/(c Δt)²` to every diagonal entry
+    /// and nothing elsewhere.
+    #[test]
+    fn the_sound_speed_shifts_the_diagonal_only() {
+        let b = block(0.01);
+        let incompressible = SolverSettings {
+            sound_speed: 0.0,
+            ..SolverSettings::default()
+        };
+        let compressible = SolverSettings {
+            sound_speed: 20.0,
+            ..SolverSettings::default()
+        };
+        let (mut a, mut c) = (PressureEquation::default(), PressureEquation::default());
+        assemble(&input(&b, &incompressible), 1, &mut a);
+        assemble(&input(&b, &compressible), 1, &mut c);
+        let shift = 1.0 / (20.0f64 * 1e-3).powi(2);
+        assert_eq!(a.matrix.columns, c.matrix.columns);
+        for (k, (x, y)) in a.matrix.values.iter().zip(&c.matrix.values).enumerate() {
+            let expected = if a.matrix.diagonal.contains(&k) {
+                x + shift
+            } else {
+                *x
+            };
+            assert!(
+                (y - expected).abs() <= 1e-12 * expected.abs(),
+                "entry {k}: {y} vs {expected}"
             );
         }
     }
