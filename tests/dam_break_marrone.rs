@@ -5,7 +5,7 @@
 //! - Front `(max x - 2H)/H` against a converged weakly-compressible SPH run
 //!   of the same instantly released column (`tests/data/marrone_front_wcsph_H400.csv`;
 //!   no gate, so no anchoring): within 5% at every reference time up to
-//!   t·√(g/H) = 2.3, before the impact (measured: 1.9% at worst).
+//!   t·√(g/H) = 2.3, before the impact (measured: 2.4% at worst, at t·√(g/H) = 1.15).
 //! - Buchner's (2002) measured pressure at sensor P1 on the far wall,
 //!   centred about y = 0.16 m (`tests/data/buchner2002_p1.csv`): the mean of
 //!   p/(ρgH) over t·√(g/H) ∈ [3, 5] within 15% of the measured 0.555.
@@ -91,7 +91,7 @@ fn front_follows_the_converged_reference_until_the_impact() {
 /// dam_break_marrone -- --ignored`): the P1 mean over [3, 5] is 0.311 ρgH
 /// against Buchner's 0.555 (-44%; the mixed source with the
 /// neighbour-distribution surface gives 0.388, -30%). The front reaches
-/// the wall on time (within 2%), so the deficit is in the wall pressure
+/// the wall on time (within 2.4%), so the deficit is in the wall pressure
 /// itself; `docs/pressure.md` lists it as open.
 #[test]
 #[ignore = "known failure: the far-wall pressure is 44% under Buchner's (docs/pressure.md)"]
