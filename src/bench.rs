@@ -100,6 +100,10 @@ pub fn standard_cases() -> Vec<BenchCase> {
                 "probe.1.position=[0.5, 0.26]",
                 "probe.2.x=0.5",
                 "solver.max_dt=1e-3",
+                // The paper's schemes (the case file ships the mixed source).
+                "solver.pressure_source=density",
+                "solver.radius_laplacian=4.0",
+                "solver.surface_detection=number_density",
             ]),
             warmup_steps: 50,
             timed_steps: 100,
