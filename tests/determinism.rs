@@ -1,4 +1,4 @@
-//! The same input and thread count gives the same output, bit for bit.
+//! The same input gives the same output, bit for bit, on any thread count.
 
 use mps_lab::case::CaseFile;
 use mps_lab::run::Run;
@@ -24,25 +24,11 @@ fn two_runs_on_two_threads_agree_exactly() {
 }
 
 #[test]
-fn more_threads_than_two_agree_with_one_thread() {
-    // Four threads cut the pressure matrix into several blocks with
-    // separator rows between them (more cuts than the 2-thread tests
-    // make); on any machine the run is the same run twice, and it differs
-    // from the 1-thread run only by the solver tolerance's round-off,
-    // which 150 steps through the impact amplify to far below a spacing.
-    let four = positions_after(150, 4);
-    assert_eq!(four, positions_after(150, 4));
-    let one = positions_after(150, 1);
-    let l0 = 0.02;
-    let worst = four
-        .iter()
-        .zip(&one)
-        .map(|(a, b)| {
-            let dx = f64::from_bits(a.0) - f64::from_bits(b.0);
-            let dy = f64::from_bits(a.1) - f64::from_bits(b.1);
-            dx.hypot(dy)
-        })
-        .fold(0.0, f64::max);
-    println!("largest position difference, 4 threads against 1: {worst:.3e} m");
-    assert!(worst < 0.01 * l0, "{worst} m");
+fn one_two_and_four_threads_agree_exactly() {
+    // The preconditioner's blocks come from `solver.ppe_blocks`, not from
+    // the thread count, and every parallel sum is taken over fixed blocks:
+    // 150 steps through the impact give the same bits on 1, 2 or 4 threads.
+    let two = positions_after(150, 2);
+    assert_eq!(two, positions_after(150, 1), "1 thread against 2");
+    assert_eq!(two, positions_after(150, 4), "4 threads against 2");
 }

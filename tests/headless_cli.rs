@@ -95,10 +95,10 @@ fn numerical_failure_exits_1_and_keeps_what_was_computed() {
 fn unconverged_pressure_solves_are_reported_but_not_fatal() {
     let out = tempfile::tempdir().expect("temp dir");
     let dir = out.path().to_str().expect("utf-8 path");
-    // Two CG iterations leave the residual above 1e-6 but below the
-    // failure threshold: the run completes and says so. (With the paper's
-    // source and Laplacian radius; the case's mixed source starts from a
-    // residual above 1 after two iterations, which fails the run.)
+    // Three CG iterations leave the residual above 1e-6 but below the
+    // failure threshold (at most 0.56 here): the run completes and says
+    // so. (With the paper's source and Laplacian radius; the case's mixed
+    // source needs more to get under 1.)
     let r = mps_lab(&[
         "--no-window",
         "--quiet",
@@ -113,7 +113,7 @@ fn unconverged_pressure_solves_are_reported_but_not_fatal() {
         "--set",
         "solver.ppe_min_iterations=0",
         "--set",
-        "solver.ppe_max_iterations=2",
+        "solver.ppe_max_iterations=3",
         "--set",
         "solver.ppe_failure_residual=1.0",
         "--out",
@@ -122,7 +122,7 @@ fn unconverged_pressure_solves_are_reported_but_not_fatal() {
     assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
     let stderr = String::from_utf8_lossy(&r.stderr);
     assert!(
-        stderr.contains("pressure solves stopped at solver.ppe_max_iterations = 2")
+        stderr.contains("pressure solves stopped at solver.ppe_max_iterations = 3")
             && stderr.contains("raise solver.ppe_max_iterations"),
         "{stderr}"
     );

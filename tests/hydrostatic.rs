@@ -94,13 +94,13 @@ fn settles_to_rho_g_h(max_dt: f64) {
     }
 }
 
-/// Measured: RMS 0.66%, bottom -0.54% (the paper's density source: 9-12%).
+/// Measured: RMS 0.62%, bottom -0.53% (the paper's density source: 9-12%).
 #[test]
 fn hydrostatic_tank_settles_at_1_ms() {
     settles_to_rho_g_h(1e-3);
 }
 
-/// Measured: RMS 1.13%, bottom -0.44% (the paper's density source: 58%).
+/// Measured: RMS 1.03%, bottom -0.58% (the paper's density source: 58%).
 #[test]
 fn hydrostatic_tank_settles_at_0_25_ms() {
     settles_to_rho_g_h(2.5e-4);

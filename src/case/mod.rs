@@ -459,6 +459,12 @@ impl CaseFile {
             Bound::AtMost(1.0),
         )?;
         v.range(
+            "solver.ppe_blocks",
+            s.ppe_blocks as f64,
+            Bound::AtLeast(1.0),
+            Bound::AtMost(256.0),
+        )?;
+        v.range(
             "solver.threads",
             s.threads as f64,
             Bound::AtLeast(0.0),

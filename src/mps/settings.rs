@@ -111,6 +111,11 @@ pub struct SolverSettings {
     pub ppe_max_iterations: usize,
     /// A step whose final relative residual is above this fails (the solve diverged).
     pub ppe_failure_residual: f64,
+    /// Most blocks of the parallel preconditioner (the count used is the
+    /// cheapest up to this, from the matrix alone). A setting, not the
+    /// thread count, so that a run gives the same bits on any number of
+    /// threads and any machine.
+    pub ppe_blocks: usize,
     /// Particles closer than this (units of `l0`) that approach each other collide.
     pub collision_distance: f64,
     /// Restitution coefficient of the collision model.
@@ -153,6 +158,7 @@ impl Default for SolverSettings {
             ppe_min_iterations: 10,
             ppe_max_iterations: 100,
             ppe_failure_residual: 1e-2,
+            ppe_blocks: 4,
             collision_distance: 0.5,
             restitution: 0.2,
             clamp_negative_pressure: true,

@@ -495,7 +495,7 @@ impl Simulation {
             density: self.fluid.density,
             dt,
         };
-        pressure_equation::assemble(&input, self.pool.current_num_threads(), &mut self.equation);
+        pressure_equation::assemble(&input, s.ppe_blocks, &mut self.equation);
         phases.ppe_assembly += t.elapsed();
         let t = Instant::now();
         let limits = SolverLimits {

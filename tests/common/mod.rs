@@ -3,10 +3,10 @@
 
 use std::process::{Command, Output};
 
-/// The override that pins the solver to two threads. The physics tests use
-/// it so that their figures are the same on any machine: results depend on
-/// the thread count (one preconditioner block per thread) and only on it,
-/// and the noisy flows carry a round-off difference into every digit.
+/// The override that pins the solver to two threads: the physics tests'
+/// machine load is the same everywhere. Their results do not depend on it
+/// (`solver.ppe_blocks`, not the thread count, sets the preconditioner's
+/// blocks; `tests/determinism.rs`).
 pub const TWO_THREADS: &str = "solver.threads=2";
 
 /// Runs the `mps-lab` binary built for these tests with `args`.
