@@ -513,6 +513,58 @@ impl Summary {
             source,
         };
         let text = serde_json::to_string_pretty(self).map_err(|e| io(std::io::Error::other(e)))?;
-        std::fs::write(path, text + "\n").map_err(io)
+        write_atomically(path, (text + "\n").as_bytes()).map_err(io)
+    }
+}
+
+/// Writes `bytes` to `path` so that a reader sees the old file or the new
+/// one, never a part: into a sibling `.NAME.tmp`, synced, then renamed over
+/// `path`. A failure leaves any earlier `path` as it was.
+pub fn write_atomically(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
+    let name = path
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    let temporary = path.with_file_name(format!(".{name}.tmp"));
+    let result = (|| {
+        let mut file = File::create(&temporary)?;
+        file.write_all(bytes)?;
+        file.sync_all()?;
+        std::fs::rename(&temporary, path)
+    })();
+    if result.is_err() {
+        // Best effort: the error that matters is the write's.
+        let _ = std::fs::remove_file(&temporary);
+    }
+    result
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn an_atomic_write_replaces_the_file_and_leaves_no_temporary() {
+        let dir = tempfile::tempdir().expect("temp dir");
+        let path = dir.path().join("summary.json");
+        std::fs::write(&path, "old").expect("write");
+        write_atomically(&path, b"new").expect("atomic write");
+        assert_eq!(std::fs::read_to_string(&path).expect("read"), "new");
+        let names: Vec<_> = std::fs::read_dir(dir.path())
+            .expect("list")
+            .map(|e| e.expect("entry").file_name())
+            .collect();
+        assert_eq!(names, ["summary.json"]);
+    }
+
+    #[test]
+    fn a_failed_atomic_write_keeps_the_old_file() {
+        let dir = tempfile::tempdir().expect("temp dir");
+        let path = dir.path().join("summary.json");
+        std::fs::write(&path, "old").expect("write");
+        // A folder in the temporary's place makes its creation fail.
+        std::fs::create_dir(dir.path().join(".summary.json.tmp")).expect("mkdir");
+        assert!(write_atomically(&path, b"new").is_err());
+        assert_eq!(std::fs::read_to_string(&path).expect("read"), "old");
     }
 }

@@ -132,7 +132,7 @@ fn write_case(case: &CaseFile, source: &str, path: &std::path::Path) -> Result<(
         path.display(),
         case.to_toml()
     );
-    std::fs::write(path, text).map_err(|source| RunError::Output {
+    crate::run::write_atomically(path, text.as_bytes()).map_err(|source| RunError::Output {
         path: path.to_path_buf(),
         source,
     })
