@@ -196,6 +196,8 @@ pub struct Run {
     next_vtk_time: f64,
     vtk_files: usize,
     next_vtk_index: usize,
+    /// The current series' time index file and its `(time, file)` entries.
+    vtk_series: Option<(PathBuf, Vec<(f64, String)>)>,
     ppe_iterations: u64,
     ppe: PpeSummary,
     stepping_time: Duration,
@@ -256,6 +258,7 @@ impl Run {
             next_vtk_time: 0.0,
             vtk_files: 0,
             next_vtk_index: 0,
+            vtk_series: None,
             ppe_iterations: 0,
             ppe: PpeSummary::default(),
             stepping_time: Duration::ZERO,
@@ -294,6 +297,7 @@ impl Run {
             self.vtk_interval = interval;
         }
         self.vtk_dir = Some(dir.to_path_buf());
+        self.vtk_series = Some((dir.join(vtk::series_name(self.next_vtk_index)), Vec::new()));
         self.next_vtk_time = self.sim.time();
         self.maybe_write_vtk()
     }
@@ -450,6 +454,13 @@ impl Run {
             path: path.clone(),
             source,
         })?;
+        if let Some((index, entries)) = &mut self.vtk_series {
+            entries.push((self.sim.time(), vtk::snapshot_name(self.next_vtk_index)));
+            vtk::write_series(index, entries).map_err(|source| RunError::Output {
+                path: index.clone(),
+                source,
+            })?;
+        }
         self.vtk_files += 1;
         self.next_vtk_index += 1;
         self.next_vtk_time += self.vtk_interval;

@@ -51,11 +51,16 @@ fn writes_probes_csv_and_summary_json() {
     let vtk: Vec<_> = std::fs::read_dir(out.path().join("vtk"))
         .expect("vtk folder")
         .collect();
-    assert_eq!(vtk.len(), 3, "snapshots at t = 0, 0.02, 0.04 s");
+    assert_eq!(
+        vtk.len(),
+        4,
+        "snapshots at t = 0, 0.02, 0.04 s and their time index"
+    );
     let first =
-        std::fs::read_to_string(out.path().join("vtk/particles_00000.vtk")).expect("vtk file");
-    assert!(first.starts_with("# vtk DataFile Version 3.0"));
-    assert!(first.contains("POINTS 1578 double") && first.contains("SCALARS pressure double 1"));
+        std::fs::read_to_string(out.path().join("vtk/particles_00000.vtu")).expect("vtu file");
+    assert!(first.contains("<VTKFile type=\"UnstructuredGrid\""));
+    assert!(first.contains("NumberOfPoints=\"1578\"") && first.contains("Name=\"pressure\""));
+    assert!(out.path().join("vtk/particles.pvd").is_file());
 }
 
 #[test]
