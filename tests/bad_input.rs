@@ -202,3 +202,13 @@ fn unknown_pressure_scheme_names_the_key_and_the_choices() {
     let e = error_of(BASE, &["solver.sound_speed=-3"]);
     assert!(e.contains("solver.sound_speed") && e.contains("0 ≤"), "{e}");
 }
+
+#[test]
+fn a_lattice_too_large_for_memory_is_refused_before_any_particle() {
+    // 0.4 m × 0.4 m at l0 = 0.1 mm is 16 million cells.
+    let e = error_of(BASE, &["solver.l0=1e-4"]);
+    assert!(
+        e.contains("solver.l0") && e.contains("lattice") && e.contains("at most"),
+        "{e}"
+    );
+}

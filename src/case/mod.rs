@@ -19,6 +19,11 @@ pub const ACCURACY_PRESETS: [(&str, f64); 3] = [
     ("Fine l0 = 0.005 m (slow)", 0.005),
 ];
 
+/// Most cells of the tank's `l0` lattice a case may have (about as many
+/// particles at most, some gigabytes of memory): a larger one is refused
+/// before any particle is made.
+pub const MAX_LATTICE_CELLS: f64 = 1e7;
+
 /// The default case, embedded in the binary: the source paper's 45° wedge drop.
 pub const DEFAULT_CASE: &str = include_str!("../../cases/wedge45_drop.toml");
 /// File name shown for the embedded default case.
@@ -495,6 +500,19 @@ impl CaseFile {
             Bound::AtLeast(0.0),
             Bound::AtMost(8.0),
         )?;
+        let lattice = (t.width / s.l0).round() * (t.height / s.l0).round();
+        if lattice > MAX_LATTICE_CELLS {
+            return Err(CaseError::Geometry {
+                file: file.into(),
+                key: "solver.l0".into(),
+                message: format!(
+                    "{} m makes a tank lattice of {lattice:.3e} cells (tank.width / solver.l0 × \
+                     tank.height / solver.l0): allowed at most {MAX_LATTICE_CELLS:.0e}; \
+                     raise solver.l0 or shrink the tank",
+                    fmt_num(s.l0)
+                ),
+            });
+        }
         if self.fluid_blocks.is_empty() {
             return Err(CaseError::Geometry {
                 file: file.into(),
