@@ -128,7 +128,7 @@ pub fn apply_velocity_change(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::mps::neighbours::{Aabb, CellGrid};
+    use crate::mps::neighbours::grid_and_list_for_test;
 
     #[test]
     fn a_head_on_pair_keeps_its_momentum_and_loses_speed_by_e() {
@@ -136,16 +136,7 @@ mod tests {
         let mut positions = positions0.clone();
         let mut velocities = vec![DVec2::new(1.0, 0.0), DVec2::new(-1.0, 0.0)];
         let kinds = vec![ParticleKind::Fluid; 2];
-        let mut grid = CellGrid::new(
-            Aabb {
-                min: DVec2::splat(-1.0),
-                max: DVec2::splat(1.0),
-            },
-            0.01,
-        );
-        grid.rebuild(&positions);
-        let mut list = NeighbourList::default();
-        grid.neighbour_list(&positions, 0.01, &mut list);
+        let (_, list) = grid_and_list_for_test(&positions, 0.01);
         let mut dv = vec![DVec2::ZERO; 2];
         collide(
             &kinds,

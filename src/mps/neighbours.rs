@@ -238,6 +238,26 @@ pub fn brute_force_neighbours(positions: &[DVec2], radius: f64) -> Vec<Vec<u32>>
         .collect()
 }
 
+/// Unit tests' neighbour search: a grid over `[-1, 1]²` m with cells of
+/// `radius` (m), rebuilt for `positions`, and the neighbour list at `radius`.
+#[cfg(test)]
+pub(crate) fn grid_and_list_for_test(
+    positions: &[DVec2],
+    radius: f64,
+) -> (CellGrid, NeighbourList) {
+    let mut grid = CellGrid::new(
+        Aabb {
+            min: DVec2::splat(-1.0),
+            max: DVec2::splat(1.0),
+        },
+        radius,
+    );
+    grid.rebuild(positions);
+    let mut list = NeighbourList::default();
+    grid.neighbour_list(positions, radius, &mut list);
+    (grid, list)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -321,7 +321,7 @@ pub fn assemble(input: &EquationInput, max_blocks: usize, eq: &mut PressureEquat
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::mps::neighbours::{Aabb, CellGrid};
+    use crate::mps::neighbours::grid_and_list_for_test;
     use crate::mps::operators::laplacian_at;
 
     /// A 24×16 block of fluid on the lattice, its top row free surface.
@@ -344,16 +344,7 @@ mod tests {
             .collect();
         let n = positions.len();
         let constants = KernelConstants::new(l0, 2.1 * l0, 4.0 * l0);
-        let mut grid = CellGrid::new(
-            Aabb {
-                min: DVec2::splat(-1.0),
-                max: DVec2::splat(1.0),
-            },
-            constants.max_radius(),
-        );
-        grid.rebuild(&positions);
-        let mut list = NeighbourList::default();
-        grid.neighbour_list(&positions, constants.max_radius(), &mut list);
+        let (grid, list) = grid_and_list_for_test(&positions, constants.max_radius());
         let conditions = positions
             .iter()
             .map(|p| {

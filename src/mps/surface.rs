@@ -105,7 +105,7 @@ pub fn set_boundary_conditions(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::mps::neighbours::{Aabb, CellGrid};
+    use crate::mps::neighbours::grid_and_list_for_test;
     use crate::mps::operators::number_density as number_density_of;
 
     /// A 30×20 block of fluid, disordered by up to ±0.15 l0 below its top
@@ -130,16 +130,7 @@ mod tests {
             })
             .collect();
         let constants = KernelConstants::new(l0, 2.1 * l0, 4.0 * l0);
-        let mut grid = CellGrid::new(
-            Aabb {
-                min: DVec2::splat(-1.0),
-                max: DVec2::splat(1.0),
-            },
-            constants.max_radius(),
-        );
-        grid.rebuild(&positions);
-        let mut list = NeighbourList::default();
-        grid.neighbour_list(&positions, constants.max_radius(), &mut list);
+        let (_, list) = grid_and_list_for_test(&positions, constants.max_radius());
         let kinds = vec![ParticleKind::Fluid; positions.len()];
         let mut n = vec![0.0; positions.len()];
         number_density_of(
