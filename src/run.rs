@@ -119,6 +119,18 @@ pub struct PpeSummary {
     pub unconverged_steps: u64,
 }
 
+/// Steps redone with a smaller time step over the run
+/// (`solver.max_retries`).
+#[derive(Clone, Debug, Default, Serialize, PartialEq)]
+pub struct RetrySummary {
+    /// Retries in all.
+    pub total: usize,
+    /// Steps that needed at least one.
+    pub steps: u64,
+    /// Most retries of one step.
+    pub most_in_one_step: usize,
+}
+
 /// Wedge figures over the run (free fall and constant velocity).
 #[derive(Clone, Debug, Serialize, PartialEq)]
 pub struct WedgeSummary {
@@ -170,6 +182,8 @@ pub struct Summary {
     pub probes: Vec<ProbeExtremes>,
     /// Pressure-solve statistics.
     pub ppe: PpeSummary,
+    /// Failed steps redone with a smaller time step.
+    pub retries: RetrySummary,
     /// Wedge figures, if the case has a wedge.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub wedge: Option<WedgeSummary>,
@@ -200,6 +214,7 @@ pub struct Run {
     vtk_series: Option<(PathBuf, Vec<(f64, String)>)>,
     ppe_iterations: u64,
     ppe: PpeSummary,
+    retries: RetrySummary,
     stepping_time: Duration,
     wedge: Option<WedgeTracker>,
     last_stats: Option<StepStats>,
@@ -261,6 +276,7 @@ impl Run {
             vtk_series: None,
             ppe_iterations: 0,
             ppe: PpeSummary::default(),
+            retries: RetrySummary::default(),
             stepping_time: Duration::ZERO,
             wedge,
             last_stats: None,
@@ -325,6 +341,11 @@ impl Run {
         self.vtk_files
     }
 
+    /// Retries so far.
+    pub fn retry_summary(&self) -> &RetrySummary {
+        &self.retries
+    }
+
     /// Pressure-solve statistics so far.
     pub fn ppe_summary(&self) -> &PpeSummary {
         &self.ppe
@@ -376,7 +397,12 @@ impl Run {
         let started = Instant::now();
         let stats = self.sim.step();
         self.stepping_time += started.elapsed();
+        self.retries.total = self.sim.retries();
         let stats = stats?;
+        if stats.retries > 0 {
+            self.retries.steps += 1;
+            self.retries.most_in_one_step = self.retries.most_in_one_step.max(stats.retries);
+        }
         self.ppe_iterations += stats.ppe.iterations as u64;
         self.ppe.max_iterations = self.ppe.max_iterations.max(stats.ppe.iterations);
         self.ppe.max_residual = self.ppe.max_residual.max(stats.ppe.relative_residual);
@@ -506,6 +532,7 @@ impl Run {
             },
             probes: self.probe_extremes(),
             ppe: self.ppe.clone(),
+            retries: self.retries.clone(),
             wedge: self.wedge.map(|w| WedgeSummary {
                 impact_velocity: w.impact_velocity,
                 impact_time: w.impact_time,

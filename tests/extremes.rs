@@ -5,8 +5,8 @@
 mod common;
 
 use mps_lab::case::CaseFile;
-use mps_lab::mps::ParticleKind;
-use mps_lab::run::Run;
+use mps_lab::mps::{ParticleKind, SimError};
+use mps_lab::run::{Run, RunError};
 
 fn drop(deadrise: f64, height: f64, until: f64) -> Run {
     drop_in(deadrise, height, until, &[])
@@ -135,4 +135,42 @@ fn without_removal_spray_leaving_the_domain_fails_the_run() {
         }
     };
     assert!(error.contains("left the domain"), "{error}");
+}
+
+/// The case the issue found dying on one bad step (`courant = 1`,
+/// `max_dt = 0.01` on the default drop) is redone with smaller steps, and
+/// when those cannot save it, it stops with the diagnosis after them.
+#[test]
+fn a_courant_one_drop_is_retried_before_it_stops() {
+    let set: Vec<String> = [
+        "solver.courant=1",
+        "solver.max_dt=0.01",
+        "case.end_time=0.3",
+        common::TWO_THREADS,
+    ]
+    .iter()
+    .map(|s| s.to_string())
+    .collect();
+    let case = CaseFile::load("cases/wedge45_drop.toml".as_ref(), &set).expect("case loads");
+    let max_retries = case.solver.max_retries;
+    let mut run = Run::new(case, "courant one").expect("scene builds");
+    let outcome = loop {
+        match run.step() {
+            Ok(_) if run.finished() => break None,
+            Ok(_) => {}
+            Err(e) => break Some(e),
+        }
+    };
+    match outcome {
+        None => assert!(run.retry_summary().total > 0, "completed without a retry"),
+        Some(RunError::Simulation(SimError::Unrecovered { retries, cause, .. })) => {
+            assert_eq!(retries, max_retries);
+            // Still at the failed step's start, with finite state to write.
+            let p = run.sim().particles();
+            assert!(p.position.iter().all(|x| x.is_finite()));
+            assert!(run.summary("failed").retries.total >= max_retries);
+            eprintln!("stopped at t = {:.4} s: {cause}", run.sim().time());
+        }
+        Some(other) => panic!("failed without retries: {other}"),
+    }
 }

@@ -118,6 +118,7 @@ impl PanelState {
         case.solver.surface_threshold = self.live.surface_threshold;
         case.solver.gradient_correction = self.live.gradient_correction;
         case.solver.remove_escaped_fluid = self.live.remove_escaped_fluid;
+        case.solver.dynamic_stabilization = self.live.dynamic_stabilization;
         case
     }
 }
@@ -399,6 +400,13 @@ fn solver_section(ui: &mut egui::Ui, p: &mut PanelParams, state: &mut PanelState
                 )
                 .changed();
             changed |= ui
+                .checkbox(&mut live.dynamic_stabilization, "Dynamic stabilisation")
+                .on_hover_text(
+                    "Tsuruta et al. (2013): pairs closer than (1 - C) l0 after the \
+                     pressure correction are pushed apart",
+                )
+                .changed();
+            changed |= ui
                 .checkbox(
                     &mut live.remove_escaped_fluid,
                     "Remove fluid leaving the tank",
@@ -556,6 +564,16 @@ fn status_section(ui: &mut egui::Ui, p: &PanelParams, state: &PanelState) {
             "PPE: {} iterations, residual {:.2e}, Δt = {:.2e} s",
             last.ppe.iterations, last.ppe.relative_residual, last.dt
         ));
+    }
+    let retries = p.run.0.retry_summary();
+    if retries.total > 0 {
+        ui.colored_label(
+            egui::Color32::from_rgb(230, 170, 40),
+            format!(
+                "{} failed steps redone with a smaller Δt ({} retries, at most {} in one step)",
+                retries.steps, retries.total, retries.most_in_one_step
+            ),
+        );
     }
     let unconverged = p.run.0.ppe_summary().unconverged_steps;
     if unconverged > 0 {

@@ -464,6 +464,18 @@ impl CaseFile {
             Bound::AtMost(1.0),
         )?;
         v.range(
+            "solver.max_retries",
+            s.max_retries as f64,
+            Bound::AtLeast(0.0),
+            Bound::AtMost(20.0),
+        )?;
+        v.range(
+            "solver.max_step_displacement",
+            s.max_step_displacement,
+            Bound::Above(0.0),
+            Bound::AtMost(100.0),
+        )?;
+        v.range(
             "solver.ppe_blocks",
             s.ppe_blocks as f64,
             Bound::AtLeast(1.0),

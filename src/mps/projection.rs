@@ -36,6 +36,64 @@ pub fn scatter_pressure(
         });
 }
 
+/// Tsuruta, Khayyer & Gotoh (2013), "A short note on Dynamic Stabilization
+/// of Moving Particle Semi-implicit method", Comput. Fluids 82: the velocity
+/// a fluid particle needs so that no pair ends a step closer than
+/// `d = (1 - C) l0`, the spacing a pair can lose in one step at Courant
+/// number `C`.
+///
+/// For each neighbour `j` (fluid, wall or body surface) with
+/// `|r_ij| < d` after the pressure correction, the pair's separation is
+/// split along `e`, the pair's direction before the correction
+/// (`before`): `r∥ = r_ij·e`, `r⊥ = r_ij - r∥ e`. Moving `i` and `j` apart
+/// along `e` by `√(d² - |r⊥|²) - r∥` in total restores the distance `d`;
+/// each takes its share, spread over the number density:
+/// `Δu_i = -(1/(2 n0 Δt)) Σ_j (√(d² - |r⊥|²) - r∥) e`.
+/// (The normalisation by `n0` is the form OpenMPS implements; the source
+/// paper itself was not at hand.) Solids are never moved. Fluid only;
+/// the others get 0.
+#[allow(clippy::too_many_arguments)]
+pub fn dynamic_stabilization(
+    kinds: &[ParticleKind],
+    before: &[DVec2],
+    after: &[DVec2],
+    neighbours: &NeighbourList,
+    distance: f64,
+    n0: f64,
+    dt: f64,
+    velocity_change: &mut [DVec2],
+) {
+    let d2 = distance * distance;
+    let factor = -1.0 / (2.0 * n0 * dt);
+    velocity_change
+        .par_iter_mut()
+        .enumerate()
+        .for_each(|(i, du)| {
+            *du = DVec2::ZERO;
+            if kinds[i] != ParticleKind::Fluid {
+                return;
+            }
+            let mut sum = DVec2::ZERO;
+            for &j in neighbours.of(i) {
+                let j = j as usize;
+                if !kinds[j].in_pressure_equation() {
+                    continue;
+                }
+                let r = after[j] - after[i];
+                if r.length_squared() >= d2 {
+                    continue;
+                }
+                let Some(e) = (before[j] - before[i]).try_normalize() else {
+                    continue;
+                };
+                let parallel = r.dot(e);
+                let perpendicular2 = (r - parallel * e).length_squared();
+                sum += ((d2 - perpendicular2).max(0.0).sqrt() - parallel) * e;
+            }
+            *du = factor * sum;
+        });
+}
+
 /// `Δu_i = -(Δt/ρ) <∇P>_i` of every fluid particle into `velocity_change`
 /// (0 for the others), with Koshizuka's stabilised gradient (`P_j - P̂_i`,
 /// `P̂_i` the minimum over the particle and its neighbours in the pressure
@@ -80,4 +138,73 @@ pub fn pressure_velocity_change(
             );
             *du = -grad * dt_over_density;
         });
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::mps::neighbours::grid_and_list_for_test;
+
+    /// Runs the stabilisation on `positions` (unchanged by a correction).
+    fn ds(kinds: &[ParticleKind], positions: &[DVec2], distance: f64, dt: f64) -> Vec<DVec2> {
+        let (_, list) = grid_and_list_for_test(positions, 0.03);
+        let mut du = vec![DVec2::ONE; positions.len()];
+        dynamic_stabilization(
+            kinds, positions, positions, &list, distance, 6.0, dt, &mut du,
+        );
+        du
+    }
+
+    #[test]
+    fn stabilization_restores_the_distance_of_a_close_pair_over_n0() {
+        let l0 = 0.01;
+        let (d, dt, n0) = (0.8 * l0, 1e-3, 6.0);
+        let positions = [DVec2::ZERO, DVec2::new(0.5 * l0, 0.0)];
+        let du = ds(&[ParticleKind::Fluid; 2], &positions, d, dt);
+        // Shortfall 0.3 l0 along x; each moves its half, spread over n0.
+        let expected = 0.3 * l0 / (2.0 * n0 * dt);
+        assert!((du[0].x + expected).abs() < 1e-12, "{:?}", du[0]);
+        assert!((du[1].x - expected).abs() < 1e-12, "{:?}", du[1]);
+        assert_eq!(du[0].y, 0.0);
+        // Momentum: equal and opposite.
+        assert!((du[0] + du[1]).length() < 1e-12);
+    }
+
+    #[test]
+    fn stabilization_leaves_spaced_pairs_and_solids_alone() {
+        let l0 = 0.01;
+        let positions = [
+            DVec2::ZERO,
+            DVec2::new(0.9 * l0, 0.0),
+            DVec2::new(0.0, 0.5 * l0),
+        ];
+        let kinds = [ParticleKind::Fluid, ParticleKind::Fluid, ParticleKind::Wall];
+        let du = ds(&kinds, &positions, 0.8 * l0, 1e-3);
+        // Particle 1 is 0.9 l0 from 0 (beyond d) and 1.03 l0 from the wall.
+        assert_eq!(du[1], DVec2::ZERO);
+        // The wall is never moved; particle 0 is pushed off it (down).
+        assert_eq!(du[2], DVec2::ZERO);
+        assert!(du[0].y < 0.0 && du[0].x == 0.0, "{:?}", du[0]);
+    }
+
+    #[test]
+    fn stabilization_pushes_along_the_direction_before_the_correction() {
+        let l0 = 0.01;
+        let d = 0.8 * l0;
+        let before = [DVec2::ZERO, DVec2::new(l0, 0.0)];
+        // After the correction the pair is 0.5 l0 apart, diagonally.
+        let after = [DVec2::ZERO, DVec2::new(0.3 * l0, 0.4 * l0)];
+        let (_, list) = grid_and_list_for_test(&after, 0.03);
+        let mut du = vec![DVec2::ZERO; 2];
+        let kinds = [ParticleKind::Fluid; 2];
+        dynamic_stabilization(&kinds, &before, &after, &list, d, 6.0, 1e-3, &mut du);
+        // Along x only: √(d² - r⊥²) - r∥ = √(0.64 - 0.16) l0 - 0.3 l0.
+        let shortfall = (0.48f64.sqrt() - 0.3) * l0;
+        assert!(
+            (du[1].x - shortfall / (12.0 * 1e-3)).abs() < 1e-9,
+            "{:?}",
+            du[1]
+        );
+        assert!(du[1].y.abs() < 1e-15);
+    }
 }

@@ -129,9 +129,23 @@ pub struct SolverSettings {
     /// Fill (determinant of the neighbourhood matrix over the lattice's) from
     /// which the correction applies; below it the plain form is kept.
     pub gradient_correction_min_fill: f64,
+    /// Tsuruta, Khayyer & Gotoh's (2013) dynamic stabilisation (DS) after
+    /// the pressure correction: fluid pairs closer than `(1 - C) l0` are
+    /// pushed apart along their pre-correction direction (see
+    /// `projection::dynamic_stabilization`).
+    pub dynamic_stabilization: bool,
     /// Fluid particles that leave the domain are deleted and counted
     /// instead of failing the run; solid particles leaving it still fail.
     pub remove_escaped_fluid: bool,
+    /// A failed step (non-finite value, pressure solve above
+    /// `ppe_failure_residual`, a particle leaving the domain, a fluid
+    /// particle moving more than `max_step_displacement` in one step) is
+    /// redone from its start with half the time step, at most this many
+    /// times, before the run fails; 0: the first failure ends the run.
+    pub max_retries: usize,
+    /// Largest plausible displacement of a fluid particle in one step, in
+    /// units of `l0`; a larger one fails the step (see `max_retries`).
+    pub max_step_displacement: f64,
     /// Solver threads (0: as many as the machine has).
     pub threads: usize,
 }
@@ -164,7 +178,10 @@ impl Default for SolverSettings {
             clamp_negative_pressure: true,
             gradient_correction: true,
             gradient_correction_min_fill: 0.9,
+            dynamic_stabilization: false,
             remove_escaped_fluid: false,
+            max_retries: 4,
+            max_step_displacement: 1.0,
             threads: 0,
         }
     }

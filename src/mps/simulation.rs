@@ -39,6 +39,8 @@ pub struct LiveSettings {
     pub gradient_correction: bool,
     /// Delete fluid particles that leave the domain instead of failing.
     pub remove_escaped_fluid: bool,
+    /// Dynamic stabilisation (DS) on or off.
+    pub dynamic_stabilization: bool,
 }
 
 /// Everything a simulation starts from.
@@ -96,6 +98,8 @@ pub struct StepStats {
     /// Largest speed before the step (fluid particles and the body), m/s:
     /// the one the Courant condition used.
     pub max_speed: f64,
+    /// Times this step was redone with a smaller time step.
+    pub retries: usize,
     /// Wall time per phase.
     pub phases: PhaseTimes,
 }
@@ -140,9 +144,93 @@ pub enum SimError {
         /// Simulated time, s.
         time: f64,
     },
+    /// A fluid particle moved implausibly far in one step.
+    #[error(
+        "fluid particle {index} moved {distance:.2} l0 in one step at t = {time:.5} s \
+         (solver.max_step_displacement = {limit} l0)"
+    )]
+    Jump {
+        /// Particle index.
+        index: usize,
+        /// Its displacement in the step, in units of `l0`.
+        distance: f64,
+        /// The limit, in units of `l0`.
+        limit: f64,
+        /// Simulated time, s.
+        time: f64,
+    },
+    /// The largest fluid speed more than doubled in one step.
+    #[error(
+        "fluid particle {index} reached {after:.3} m/s in one step at t = {time:.5} s, \
+         from a largest speed of {before:.3} m/s"
+    )]
+    SpeedJump {
+        /// Particle index.
+        index: usize,
+        /// Largest speed before the step, m/s.
+        before: f64,
+        /// Largest fluid speed after it, m/s.
+        after: f64,
+        /// Simulated time, s.
+        time: f64,
+    },
+    /// A free-falling body gained mechanical energy: still water has none
+    /// to give, so its `½ M V² + M g y` can only fall below its start.
+    #[error(
+        "the body's energy rose {rise:.3e} J/m above its start at t = {time:.5} s \
+         (allowed {allowed:.3e} J/m)"
+    )]
+    BodyEnergy {
+        /// Rise above the start, J per metre of span.
+        rise: f64,
+        /// What round-off and the fluid's noise may give, J/m.
+        allowed: f64,
+        /// Simulated time, s.
+        time: f64,
+    },
+    /// A step still failed after its retries with smaller time steps; the
+    /// simulation is back at the step's start.
+    #[error("{cause} (after {retries} retries, the last at Δt = {last_dt:.3e} s)")]
+    Unrecovered {
+        /// Retries done.
+        retries: usize,
+        /// The last time step tried, s.
+        last_dt: f64,
+        /// The last attempt's failure.
+        cause: Box<SimError>,
+    },
     /// The solver's thread pool could not be made.
     #[error("cannot start the solver's thread pool: {0}")]
     ThreadPool(String),
+}
+
+impl SimError {
+    /// The failure itself, under any retries.
+    pub fn cause(&self) -> &SimError {
+        match self {
+            SimError::Unrecovered { cause, .. } => cause.cause(),
+            other => other,
+        }
+    }
+}
+
+/// What the body-energy check compares with.
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct BodyEnergy {
+    keel: f64,
+    velocity: f64,
+    lowest_keel: f64,
+}
+
+/// The state a step starts from, kept to redo a failed step.
+#[derive(Clone, Debug, Default)]
+struct StepStart {
+    particles: Particles,
+    body: Option<RigidBody>,
+    time: f64,
+    steps: u64,
+    removed_fluid: usize,
+    body_energy: Option<BodyEnergy>,
 }
 
 /// An MPS simulation: particles, their neighbour structures, the pressure
@@ -164,9 +252,21 @@ pub struct Simulation {
     collision_velocity_change: Vec<DVec2>,
     /// Velocity change of the pressure gradient, m/s.
     pressure_velocity_change: Vec<DVec2>,
+    /// Positions before the pressure correction (dynamic stabilisation).
+    predicted_position: Vec<DVec2>,
     time: f64,
     steps: u64,
     removed_fluid: usize,
+    /// The present step's start, to redo it.
+    start: StepStart,
+    /// Factor on the Courant time step: halved for each retry, grown back
+    /// by a quarter per successful step up to 1.
+    dt_scale: f64,
+    /// Retries over the run.
+    retries: usize,
+    /// A free-falling body's keel height and velocity at the start, and
+    /// its lowest keel height so far (in `start` for a redone step).
+    body_energy: Option<BodyEnergy>,
     pool: Arc<rayon::ThreadPool>,
 }
 
@@ -211,12 +311,24 @@ impl Simulation {
             viscous_acceleration: vec![DVec2::ZERO; n],
             collision_velocity_change: vec![DVec2::ZERO; n],
             pressure_velocity_change: vec![DVec2::ZERO; n],
+            predicted_position: Vec::new(),
             time: 0.0,
             steps: 0,
             removed_fluid: 0,
+            start: StepStart::default(),
+            dt_scale: 1.0,
+            retries: 0,
+            body_energy: None,
             pool: Arc::new(pool),
         };
         sim.place_body(0.0);
+        sim.body_energy = sim.body.as_ref().and_then(|b| {
+            b.mass_per_metre().map(|_| BodyEnergy {
+                keel: b.keel.y,
+                velocity: b.velocity,
+                lowest_keel: b.keel.y,
+            })
+        });
         sim.check_particles()?;
         Ok(sim)
     }
@@ -274,6 +386,7 @@ impl Simulation {
             surface_threshold: self.settings.surface_threshold,
             gradient_correction: self.settings.gradient_correction,
             remove_escaped_fluid: self.settings.remove_escaped_fluid,
+            dynamic_stabilization: self.settings.dynamic_stabilization,
         }
     }
 
@@ -284,6 +397,7 @@ impl Simulation {
         self.settings.surface_threshold = live.surface_threshold;
         self.settings.gradient_correction = live.gradient_correction;
         self.settings.remove_escaped_fluid = live.remove_escaped_fluid;
+        self.settings.dynamic_stabilization = live.dynamic_stabilization;
     }
 
     /// The time step for a largest speed (m/s): `min(max_dt, C l0 / speed)`, s,
@@ -299,17 +413,7 @@ impl Simulation {
     }
 
     fn max_speed(&self) -> f64 {
-        let p = &self.particles;
-        let fluid = p
-            .velocity
-            .iter()
-            .zip(&p.kind)
-            .filter(|(_, k)| **k == ParticleKind::Fluid)
-            .map(|(v, _)| v.length_squared())
-            .fold(0.0, f64::max)
-            .sqrt();
-        let body = self.body.as_ref().map_or(0.0, |b| b.velocity.abs());
-        fluid.max(body)
+        max_speed(&self.particles, self.body.as_ref())
     }
 
     /// Puts the body's particles at the keel position and body velocity, with
@@ -394,16 +498,159 @@ impl Simulation {
         );
     }
 
-    /// Advances the simulation by one time step.
-    pub fn step(&mut self) -> Result<StepStats, SimError> {
-        let pool = Arc::clone(&self.pool);
-        pool.install(|| self.step_inner())
+    /// Steps redone with a smaller time step so far.
+    pub fn retries(&self) -> usize {
+        self.retries
     }
 
-    fn step_inner(&mut self) -> Result<StepStats, SimError> {
+    /// Advances the simulation by one time step. A step that fails is
+    /// redone from its start with half the time step, up to
+    /// [`SolverSettings::max_retries`] times; after a retry the time step
+    /// grows back by a quarter per step. When the retries are spent the
+    /// simulation is left at the step's start and the error says so.
+    pub fn step(&mut self) -> Result<StepStats, SimError> {
+        let pool = Arc::clone(&self.pool);
+        pool.install(|| self.step_with_retries())
+    }
+
+    fn save_start(&mut self) {
+        self.start.particles.clone_from(&self.particles);
+        self.start.body.clone_from(&self.body);
+        self.start.time = self.time;
+        self.start.steps = self.steps;
+        self.start.removed_fluid = self.removed_fluid;
+        self.start.body_energy = self.body_energy;
+    }
+
+    fn restore_start(&mut self) {
+        self.particles.clone_from(&self.start.particles);
+        self.body.clone_from(&self.start.body);
+        self.time = self.start.time;
+        self.steps = self.start.steps;
+        self.removed_fluid = self.start.removed_fluid;
+        self.body_energy = self.start.body_energy;
+        let n = self.particles.len();
+        for v in [
+            &mut self.viscous_acceleration,
+            &mut self.collision_velocity_change,
+            &mut self.pressure_velocity_change,
+        ] {
+            v.resize(n, DVec2::ZERO);
+        }
+    }
+
+    fn step_with_retries(&mut self) -> Result<StepStats, SimError> {
+        let max_retries = self.settings.max_retries;
+        self.save_start();
+        let mut scale = self.dt_scale;
+        let mut retries = 0;
+        loop {
+            match self.step_inner(scale) {
+                Ok(mut stats) => {
+                    stats.retries = retries;
+                    self.retries += retries;
+                    self.dt_scale = (scale * 1.25).min(1.0);
+                    return Ok(stats);
+                }
+                Err(cause) => {
+                    let last_dt = self.dt_for_speed(self.start_max_speed()) * scale;
+                    self.restore_start();
+                    if retries == max_retries {
+                        self.retries += retries;
+                        return Err(if retries == 0 {
+                            cause
+                        } else {
+                            SimError::Unrecovered {
+                                retries,
+                                last_dt,
+                                cause: Box::new(cause),
+                            }
+                        });
+                    }
+                    retries += 1;
+                    scale *= 0.5;
+                }
+            }
+        }
+    }
+
+    /// The largest speed at the saved step start.
+    fn start_max_speed(&self) -> f64 {
+        max_speed(&self.start.particles, self.start.body.as_ref())
+    }
+
+    /// Fails if a fluid particle moved more than the plausible distance
+    /// since the step's start (skipped when particles were removed).
+    fn check_displacement(&self) -> Result<(), SimError> {
+        let p = &self.particles;
+        let before = &self.start.particles;
+        if p.len() != before.len() {
+            return Ok(());
+        }
+        let limit = self.settings.max_step_displacement * self.settings.l0;
+        let worst = (0..p.len())
+            .filter(|&i| p.kind[i] == ParticleKind::Fluid)
+            .map(|i| (i, p.position[i].distance_squared(before.position[i])))
+            .fold((0, 0.0), |a, b| if b.1 > a.1 { b } else { a });
+        let speed_before = self.start_max_speed();
+        let speed_after = max_speed(p, None);
+        if speed_after > 2.0 * speed_before + 1.0 {
+            let index = (0..p.len())
+                .filter(|&i| p.kind[i] == ParticleKind::Fluid)
+                .max_by(|&a, &b| {
+                    p.velocity[a]
+                        .length_squared()
+                        .total_cmp(&p.velocity[b].length_squared())
+                })
+                .unwrap_or(0);
+            return Err(SimError::SpeedJump {
+                index,
+                before: speed_before,
+                after: speed_after,
+                time: self.time,
+            });
+        }
+        if worst.1 > limit * limit {
+            return Err(SimError::Jump {
+                index: worst.0,
+                distance: worst.1.sqrt() / self.settings.l0,
+                limit: self.settings.max_step_displacement,
+                time: self.time,
+            });
+        }
+        Ok(())
+    }
+
+    /// Fails if a free-falling body's `½ M V² + M g y` rose above its start
+    /// by more than 5% of the potential energy it has given up so far
+    /// (`M g` times its deepest fall), plus round-off.
+    fn check_body_energy(&mut self) -> Result<(), SimError> {
+        let (Some(body), Some(e)) = (&self.body, &mut self.body_energy) else {
+            return Ok(());
+        };
+        let Some(mass) = body.mass_per_metre() else {
+            return Ok(());
+        };
+        e.lowest_keel = e.lowest_keel.min(body.keel.y);
+        let g = -self.fluid.gravity.y;
+        let rise = 0.5 * mass * (body.velocity.powi(2) - e.velocity.powi(2))
+            + mass * g * (body.keel.y - e.keel);
+        let given_up = mass * g * (e.keel - e.lowest_keel);
+        let allowed = 0.05 * given_up + 1e-9 * mass * g.abs().max(1.0) * self.settings.l0;
+        if rise > allowed {
+            return Err(SimError::BodyEnergy {
+                rise,
+                allowed,
+                time: self.time,
+            });
+        }
+        Ok(())
+    }
+
+    fn step_inner(&mut self, dt_scale: f64) -> Result<StepStats, SimError> {
         let mut phases = PhaseTimes::default();
         let max_speed = self.max_speed();
-        let dt = self.dt_for_speed(max_speed);
+        let dt = self.dt_for_speed(max_speed) * dt_scale;
         let s = self.settings;
 
         // 1. Explicit predictor: u* = u + Δt (ν ∇²u + g), r* = r + Δt u*; the
@@ -543,16 +790,39 @@ impl Simulation {
             dt / self.fluid.density,
             &mut self.pressure_velocity_change,
         );
+        if s.dynamic_stabilization {
+            self.predicted_position.clone_from(&p.position);
+        }
         explicit::apply_velocity_change(
             &mut p.position,
             &mut p.velocity,
             &self.pressure_velocity_change,
             dt,
         );
+        if s.dynamic_stabilization {
+            projection::dynamic_stabilization(
+                &p.kind,
+                &self.predicted_position,
+                &p.position,
+                &self.neighbours,
+                (1.0 - s.courant).max(0.0) * s.l0,
+                self.constants.number_density.n0,
+                dt,
+                &mut self.pressure_velocity_change,
+            );
+            explicit::apply_velocity_change(
+                &mut p.position,
+                &mut p.velocity,
+                &self.pressure_velocity_change,
+                dt,
+            );
+        }
         self.move_body(dt);
         self.time += dt;
         self.steps += 1;
         self.check_particles()?;
+        self.check_displacement()?;
+        self.check_body_energy()?;
         phases.correction += t.elapsed();
 
         Ok(StepStats {
@@ -563,6 +833,7 @@ impl Simulation {
             ppe_unknowns: self.equation.matrix.rows(),
             free_surface_particles,
             max_speed,
+            retries: 0,
             phases,
         })
     }
@@ -587,5 +858,132 @@ impl Simulation {
         }
         body.keel.y += 0.5 * (old_velocity + body.velocity) * dt;
         self.place_body(0.0);
+    }
+}
+
+/// Largest speed over fluid particles and the body, m/s.
+fn max_speed(p: &Particles, body: Option<&RigidBody>) -> f64 {
+    let fluid = p
+        .velocity
+        .iter()
+        .zip(&p.kind)
+        .filter(|(_, k)| **k == ParticleKind::Fluid)
+        .map(|(v, _)| v.length_squared())
+        .fold(0.0, f64::max)
+        .sqrt();
+    let body = body.map_or(0.0, |b| b.velocity.abs());
+    fluid.max(body)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A 4×4 block of fluid at `l0` = 1 cm moving right at 1 m/s, no
+    /// gravity, in a roomy domain.
+    fn drifting_block(settings: SolverSettings) -> Simulation {
+        let l0 = settings.l0;
+        let mut particles = Particles::default();
+        for i in 0..4 {
+            for j in 0..4 {
+                particles.push(
+                    ParticleKind::Fluid,
+                    DVec2::new(i as f64 * l0, j as f64 * l0),
+                );
+            }
+        }
+        for v in &mut particles.velocity {
+            *v = DVec2::X;
+        }
+        Simulation::new(SimulationSetup {
+            fluid: FluidProperties {
+                density: 1000.0,
+                kinematic_viscosity: 0.0,
+                gravity: DVec2::ZERO,
+            },
+            settings,
+            particles,
+            body: None,
+            domain: Aabb {
+                min: DVec2::splat(-1.0),
+                max: DVec2::splat(1.0),
+            },
+        })
+        .expect("simulation builds")
+    }
+
+    #[test]
+    fn a_failed_step_is_redone_with_half_the_time_step() {
+        // Δt = C l0 / u = 1 ms moves the block 0.1 l0: above the limit.
+        let settings = SolverSettings {
+            l0: 0.01,
+            courant: 1.0,
+            max_dt: 1e-3,
+            max_step_displacement: 0.07,
+            threads: 1,
+            ..SolverSettings::default()
+        };
+        let mut sim = drifting_block(settings);
+        let first = sim.step().expect("the retry succeeds");
+        assert_eq!(first.retries, 1);
+        assert!((first.dt - 0.5e-3).abs() < 1e-15, "{}", first.dt);
+        assert!((sim.time() - 0.5e-3).abs() < 1e-15);
+        assert_eq!(sim.steps(), 1);
+        // The step grows back by a quarter: 0.625 ms (0.0625 l0) passes.
+        let second = sim.step().expect("passes");
+        assert_eq!(second.retries, 0);
+        assert!((second.dt - 0.625e-3).abs() < 1e-15, "{}", second.dt);
+        // 0.78 ms (0.078 l0) fails once more.
+        let third = sim.step().expect("the retry succeeds");
+        assert_eq!(third.retries, 1);
+        assert_eq!(sim.retries(), 2);
+    }
+
+    #[test]
+    fn spent_retries_leave_the_state_of_the_steps_start() {
+        let settings = SolverSettings {
+            l0: 0.01,
+            courant: 1.0,
+            max_dt: 1e-3,
+            max_step_displacement: 0.001,
+            max_retries: 2,
+            threads: 1,
+            ..SolverSettings::default()
+        };
+        let mut sim = drifting_block(settings);
+        let before = sim.particles().position.clone();
+        let error = sim.step().expect_err("no retry gets under 0.001 l0");
+        match &error {
+            SimError::Unrecovered {
+                retries,
+                last_dt,
+                cause,
+            } => {
+                assert_eq!(*retries, 2);
+                assert!((last_dt - 0.25e-3).abs() < 1e-15, "{last_dt}");
+                assert!(matches!(**cause, SimError::Jump { .. }), "{cause}");
+            }
+            other => panic!("{other}"),
+        }
+        assert!(error.to_string().contains("after 2 retries"), "{error}");
+        assert!(matches!(error.cause(), SimError::Jump { .. }));
+        assert_eq!(sim.particles().position, before);
+        assert_eq!(sim.time(), 0.0);
+        assert_eq!(sim.steps(), 0);
+    }
+
+    #[test]
+    fn without_retries_the_first_failure_is_returned_as_it_is() {
+        let settings = SolverSettings {
+            l0: 0.01,
+            courant: 1.0,
+            max_dt: 1e-3,
+            max_step_displacement: 0.001,
+            max_retries: 0,
+            threads: 1,
+            ..SolverSettings::default()
+        };
+        let mut sim = drifting_block(settings);
+        assert!(matches!(sim.step(), Err(SimError::Jump { .. })));
     }
 }
