@@ -36,6 +36,13 @@ pub struct BodyShape {
     /// reaching the keel and the chines (the keel particle: a stretch of each
     /// sloping face); 0 for interior.
     pub face_lengths: Vec<f64>,
+    /// From a surface particle to the centroid of the face stretches it
+    /// stands for, m: about `l0/2` along its normal for most, but well
+    /// below the particle for the keel particle of a steep wedge, whose
+    /// stretches reach down the tip where the hull is too thin for any
+    /// other particle; zero for interior ones. The fluid's pressure is
+    /// carried over this offset with the body frame's hydrostatic gradient.
+    pub face_offsets: Vec<DVec2>,
     /// Corners of the outline, body frame, m (for drawing).
     pub outline: Vec<DVec2>,
     /// Depth of the surface particles behind the face they stand for, m
@@ -296,15 +303,17 @@ impl Wedge {
         // face's corners; the keel particle for a stretch of each sloping
         // face.
         let mut lengths = vec![0.0; face_of.len()];
+        let mut moments = vec![DVec2::ZERO; face_of.len()];
         let h = self.height();
+        // (face, direction along it, its origin, extent along it).
         let faces = [
-            (0, along_right, 0.0, self.face_length()),
-            (1, mirror(along_right), 0.0, self.face_length()),
-            (2, DVec2::Y, h, top),
-            (3, DVec2::Y, h, top),
-            (4, DVec2::X, -half, half),
+            (0, along_right, DVec2::ZERO, 0.0, self.face_length()),
+            (1, mirror(along_right), DVec2::ZERO, 0.0, self.face_length()),
+            (2, DVec2::Y, DVec2::new(half, 0.0), h, top),
+            (3, DVec2::Y, DVec2::new(-half, 0.0), h, top),
+            (4, DVec2::X, DVec2::new(0.0, top), -half, half),
         ];
-        for (face, direction, start, end) in faces {
+        for (face, direction, origin, start, end) in faces {
             let mut members: Vec<(f64, usize)> = face_of
                 .iter()
                 .enumerate()
@@ -321,9 +330,20 @@ impl Wedge {
                 let high = members
                     .get(m + 1)
                     .map_or(end, |next| 0.5 * (along + next.0));
-                lengths[k] += (high - low).max(0.0);
+                let length = (high - low).max(0.0);
+                lengths[k] += length;
+                moments[k] += length * (origin + direction * (0.5 * (low + high)));
             }
         }
+        shape.face_offsets = (0..face_of.len())
+            .map(|k| {
+                if lengths[k] > 0.0 {
+                    moments[k] / lengths[k] - shape.offsets[k]
+                } else {
+                    DVec2::ZERO
+                }
+            })
+            .collect();
         shape.face_lengths = lengths;
         shape
     }
@@ -375,17 +395,17 @@ impl RigidBody {
     /// [`RigidBody::fluid_force`]), from the pressures (Pa) of its particles,
     /// `pressures[k]` for body particle `k` (interior ones are ignored), the
     /// fluid's density ρ (kg/m³) and gravity g (m/s²), with the body's
-    /// present acceleration: `F = Σ_k (P_k + ρ δ (g - a)·n_k) s_k (-n_k)`
-    /// over wetted surface particles (`P_k > 0`), `δ` the surface depth.
+    /// present acceleration: `F = Σ_k (P_k + ρ (g - a)·d_k) s_k (-n_k)`
+    /// over wetted surface particles (`P_k > 0`), `d_k` the offset to the
+    /// centroid of the face it stands for ([`BodyShape::face_offsets`]).
     pub fn pressure_force(&self, pressures: &[f64], density: f64, gravity: DVec2) -> DVec2 {
         let shape = &self.shape;
-        let wall_gradient =
-            (gravity - DVec2::new(0.0, self.acceleration)) * (density * shape.surface_depth);
+        let wall_gradient = (gravity - DVec2::new(0.0, self.acceleration)) * density;
         let mut force = DVec2::ZERO;
         for (k, &pressure) in pressures.iter().enumerate() {
             if shape.kinds[k] == ParticleKind::BodySurface && pressure > 0.0 {
                 let normal = shape.normals[k];
-                let face_pressure = pressure + wall_gradient.dot(normal);
+                let face_pressure = pressure + wall_gradient.dot(shape.face_offsets[k]);
                 force -= normal * (face_pressure * shape.face_lengths[k]);
             }
         }
@@ -455,13 +475,16 @@ mod tests {
     /// integrates to Archimedes' `ρ g A(h)` within 3 %: normals, face
     /// lengths, the keel particle and the extrapolation to the face together
     /// (without the extrapolation the force is about `(1 - δ cos β / d)²` of
-    /// it, 7 % low at 45°). Steeper wedges than 60° are left out: their tip,
-    /// narrower than `l0` over a height of about `(l0/2) / cos β`, holds no
-    /// particle but the keel one, and the force reads 5-10 % low at 80°.
+    /// it, 7 % low at 45°). Steep wedges included: their tip, narrower than
+    /// `l0` over a height of about `(l0/2) tan β`, holds no particle but the
+    /// keel one, whose pressure is carried down to the centroid of the tip's
+    /// faces (before that, the force read 8 % low at 80° and 30 % at 85°).
+    /// Several depths, so the waterline cuts the faces' stretches at
+    /// different places.
     #[test]
     fn hydrostatic_pressure_integrates_to_the_displaced_weight() {
         let (rho, g) = (1000.0, 9.81);
-        for deg in [10.0f64, 20.0, 30.0, 45.0, 60.0] {
+        for deg in [10.0f64, 20.0, 30.0, 45.0, 60.0, 70.0, 75.0, 80.0, 85.0] {
             let l0 = 0.01;
             let wedge = Wedge::new(deg.to_radians(), 0.4, l0, 2);
             let body = RigidBody {
@@ -474,21 +497,30 @@ mod tests {
                 acceleration: 0.0,
                 fluid_force: DVec2::ZERO,
             };
-            let depth = 0.1_f64.min(0.8 * wedge.height());
-            let pressures: Vec<f64> = body
-                .shape
-                .offsets
-                .iter()
-                .map(|p| (rho * g * (depth - p.y)).max(0.0))
-                .collect();
-            let force = body.pressure_force(&pressures, rho, DVec2::new(0.0, -g));
-            let expected = rho * g * wedge.area_below(depth);
-            assert!(
-                (force.y / expected - 1.0).abs() < 0.03,
-                "{deg}°: F_y {} N/m, rho g A {expected} N/m",
-                force.y
-            );
-            assert!(force.x.abs() < 1e-9 * expected, "{deg}°: F_x {}", force.x);
+            for depth in [0.1_f64.min(0.8 * wedge.height()), 0.095, 0.105, 0.15, 0.2] {
+                // At 85° the keel particle stands for the lowest 8 cm of each
+                // face; until the water is well above that, where the waterline
+                // cuts the next stretch moves the sum by up to 5 %.
+                let tolerance = if deg > 80.0 && depth < 0.15 {
+                    0.05
+                } else {
+                    0.03
+                };
+                let pressures: Vec<f64> = body
+                    .shape
+                    .offsets
+                    .iter()
+                    .map(|p| (rho * g * (depth - p.y)).max(0.0))
+                    .collect();
+                let force = body.pressure_force(&pressures, rho, DVec2::new(0.0, -g));
+                let expected = rho * g * wedge.area_below(depth);
+                assert!(
+                    (force.y / expected - 1.0).abs() < tolerance,
+                    "{deg}°: F_y {} N/m, rho g A {expected} N/m",
+                    force.y
+                );
+                assert!(force.x.abs() < 1e-9 * expected, "{deg}°: F_x {}", force.x);
+            }
         }
     }
 
