@@ -6,11 +6,13 @@
 //! - [`run`]: a simulation with probes, CSV streaming and the summary.
 //! - [`app`]: the Bevy plugin, headless runner and sandbox window.
 //! - [`bench`]: the solver benchmark.
+//! - [`extremes`]: the extremes matrix (stability at the panel's limits).
 //! - [`signal`]: moving means and the noise figure of probe signals.
 
 pub mod app;
 pub mod bench;
 pub mod case;
+pub mod extremes;
 pub mod mps;
 pub mod run;
 pub mod signal;

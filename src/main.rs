@@ -63,6 +63,12 @@ struct Cli {
     /// from the finest; with `--out DIR` also write `DIR/accuracy.json`.
     #[arg(long, conflicts_with = "bench")]
     bench_accuracy: bool,
+    /// Run the extremes matrix (60 pairwise cells of deadrise, drop height,
+    /// mass, l0 and Courant number on the default drop, 1 solver thread;
+    /// about an hour) and write `extremes.csv` and `extremes.md` to `--out`
+    /// (default `out`) as each cell finishes.
+    #[arg(long, conflicts_with_all = ["bench", "bench_accuracy"])]
+    extremes_matrix: bool,
 }
 
 /// Runs a benchmark that prints as it goes, then writes its figures to
@@ -128,6 +134,16 @@ fn main() -> ExitCode {
         return bench(cli.out.as_deref(), "accuracy.json", |print| {
             mps_lab::bench::run_accuracy(print)
         });
+    }
+    if cli.extremes_matrix {
+        let dir = cli.out.clone().unwrap_or_else(|| PathBuf::from("out"));
+        return match mps_lab::extremes::run_matrix(&dir, 1, |line| println!("{line}")) {
+            Ok(_) => ExitCode::SUCCESS,
+            Err(e) => {
+                eprintln!("error: {e}");
+                ExitCode::from(2)
+            }
+        };
     }
     let (case, source) = match load_case(&cli) {
         Ok(c) => c,

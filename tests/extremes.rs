@@ -174,3 +174,37 @@ fn a_courant_one_drop_is_retried_before_it_stops() {
         Some(other) => panic!("failed without retries: {other}"),
     }
 }
+
+/// A fast subset of the extremes matrix (`mps-lab --extremes-matrix`,
+/// table in `docs/extremes.md`): the cheapest coarse cells of the design
+/// complete or stop with a diagnosis, and a completed fall meets `√(2gh)`
+/// at the surface and never gains energy.
+#[test]
+fn the_cheapest_cells_of_the_extremes_matrix_complete_or_are_diagnosed() {
+    use mps_lab::extremes::{design, run_cell};
+    let mut cells = design(60);
+    cells.retain(|c| c.l0 == 0.02 && c.drop_height > 0.0 && c.drop_height <= 0.5);
+    cells.truncate(3);
+    assert!(!cells.is_empty());
+    for cell in cells {
+        let r = run_cell(cell, 2).expect("the case is valid");
+        eprintln!("{}", r.markdown_row());
+        if r.status == "completed" {
+            let v = r.impact_speed.expect("the keel reached the water");
+            assert!(
+                (v / r.free_fall_speed - 1.0).abs() < 0.03,
+                "{cell:?}: impact {v} against {}",
+                r.free_fall_speed
+            );
+            let fallen = cell.mass_per_metre * 9.81 * cell.drop_height;
+            assert!(
+                r.energy_rise <= 0.05 * fallen,
+                "{cell:?}: energy rose {}",
+                r.energy_rise
+            );
+        } else {
+            assert!(r.status.starts_with("failed: "), "{}", r.status);
+            assert!(r.status.len() > 20, "no diagnosis: {}", r.status);
+        }
+    }
+}
