@@ -4,6 +4,7 @@
 //! - [`mps`]: the solver, plain Rust (no Bevy), f64.
 //! - [`case`]: case files, their validation and particle generation.
 //! - [`run`]: a simulation with probes, CSV streaming and the summary.
+//! - [`compare`]: a run checked against a stored reference run (`--compare`, `--bless`).
 //! - [`app`]: the Bevy plugin, headless runner and sandbox window.
 //! - [`bench`]: the solver benchmark.
 //! - [`signal`]: moving means and the noise figure of probe signals.
@@ -11,6 +12,7 @@
 pub mod app;
 pub mod bench;
 pub mod case;
+pub mod compare;
 pub mod mps;
 pub mod run;
 pub mod signal;

@@ -1,16 +1,27 @@
 //! `mps-lab`: the sandbox window (default) or the headless runner (`--no-window`).
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 use clap::Parser;
 use mps_lab::app::headless::{HeadlessError, HeadlessOptions, run_headless};
 use mps_lab::app::window::{WindowOptions, run_window};
 use mps_lab::case::{CaseFile, DEFAULT_CASE, DEFAULT_CASE_NAME};
+use mps_lab::compare::{self, Reference, RunRecord};
+
+/// Exit statuses of `--no-window`, shown after `--help`.
+const EXIT_STATUSES: &str = "\
+Exit status (--no-window):
+  0    completed (with --compare: every check within tolerance)
+  1    simulation failed (particle left the domain, NaN, PPE did not converge)
+  2    bad input: case or tolerance file, --set, an output that cannot be written,
+       a reference folder missing or malformed (the file is named)
+  3    --compare: a regression, a check out of tolerance or a column missing
+  130  interrupted by Ctrl-C";
 
 /// Interactive MPS sandbox for impact hydrodynamics (wedge water entry).
 #[derive(Parser, Debug)]
-#[command(version, about)]
+#[command(version, about, after_help = EXIT_STATUSES)]
 struct Cli {
     /// Case file (TOML). Default: the source paper's 45° wedge drop, embedded.
     #[arg(long)]
@@ -35,6 +46,25 @@ struct Cli {
     /// No progress bar on stderr.
     #[arg(long)]
     quiet: bool,
+    /// After the run, check it against the reference run folder DIR
+    /// (`probes.csv`, `summary.json`): values over time, extremes and
+    /// summary figures within tolerance; prints the worst deviations, writes
+    /// `compare.json` into the `--out` folder, exits 3 on a regression.
+    #[arg(
+        long,
+        value_name = "DIR",
+        requires = "no_window",
+        conflicts_with = "bless"
+    )]
+    compare: Option<PathBuf>,
+    /// Tolerance file (TOML) for `--compare`; default `DIR/tolerances.toml`
+    /// if there is one, else the built-in tolerances (docs/regression.md).
+    #[arg(long, value_name = "FILE", requires = "compare")]
+    tolerances: Option<PathBuf>,
+    /// After a completed run, write it as the reference run folder DIR
+    /// (`probes.csv`, `summary.json`, `case.toml`) for `--compare`.
+    #[arg(long, value_name = "DIR", requires = "no_window")]
+    bless: Option<PathBuf>,
     /// Window: save a PNG screenshot here once simulated time passes `--screenshot-at`.
     #[arg(long, value_name = "PATH")]
     screenshot: Option<PathBuf>,
@@ -117,6 +147,50 @@ fn load_case(cli: &Cli) -> Result<(CaseFile, String), String> {
     }
 }
 
+/// Whether two paths name the same existing folder.
+fn same_folder(a: &Path, b: &Path) -> bool {
+    match (a.canonicalize(), b.canonicalize()) {
+        (Ok(a), Ok(b)) => a == b,
+        _ => false,
+    }
+}
+
+/// What a failed or interrupted run did not do: compare or bless.
+fn not_checked(cli: &Cli) -> &'static str {
+    if cli.compare.is_some() {
+        "; not compared"
+    } else if cli.bless.is_some() {
+        "; not blessed: only a completed run can be a reference"
+    } else {
+        ""
+    }
+}
+
+/// Checks the completed run in `out_dir` against `reference`: prints the
+/// worst deviations and the verdict, writes `compare.json` into `out_dir`.
+fn compare_run(reference: &Reference, out_dir: &Path) -> ExitCode {
+    let run = match RunRecord::load(out_dir) {
+        Ok(r) => r,
+        Err(e) => {
+            eprintln!("error: cannot read the run back: {e}");
+            return ExitCode::from(2);
+        }
+    };
+    let comparison = reference.compare(&run);
+    print!("{}", comparison.table(10));
+    println!("{}", comparison.verdict_line());
+    let path = out_dir.join(compare::COMPARE_FILE_NAME);
+    if let Err(e) = comparison.write(&path) {
+        eprintln!("error: {e}");
+        return ExitCode::from(2);
+    }
+    if comparison.passed() {
+        ExitCode::SUCCESS
+    } else {
+        ExitCode::from(compare::REGRESSION_EXIT_STATUS)
+    }
+}
+
 fn main() -> ExitCode {
     let cli = Cli::parse();
     if cli.bench {
@@ -138,6 +212,33 @@ fn main() -> ExitCode {
     };
     if cli.no_window {
         let out_dir = cli.out.clone().unwrap_or_else(|| PathBuf::from("out"));
+        // A bad reference or tolerance file fails now, not after the run.
+        let reference = match &cli.compare {
+            Some(dir) => match Reference::load(dir, cli.tolerances.as_deref()) {
+                Ok(r) => Some(r),
+                Err(e) => {
+                    eprintln!("error: {e}");
+                    return ExitCode::from(2);
+                }
+            },
+            None => None,
+        };
+        if let Some(dir) = &cli.compare
+            && same_folder(dir, &out_dir)
+        {
+            eprintln!(
+                "error: --out {} is the reference folder: the run would overwrite its reference",
+                out_dir.display()
+            );
+            return ExitCode::from(2);
+        }
+        if let Some(dir) = &cli.bless
+            && let Err(e) = std::fs::create_dir_all(dir)
+        {
+            eprintln!("error: cannot write {}: {e}", dir.display());
+            return ExitCode::from(2);
+        }
+        let case_as_given = case.clone();
         let (max_iterations, tolerance) =
             (case.solver.ppe_max_iterations, case.solver.ppe_tolerance);
         let options = HeadlessOptions {
@@ -174,16 +275,30 @@ fn main() -> ExitCode {
                         out_dir.display()
                     );
                 }
+                if let Some(reference) = &reference {
+                    return compare_run(reference, &out_dir);
+                }
+                if let Some(dir) = &cli.bless {
+                    if let Err(e) = compare::bless(&out_dir, &case_as_given, dir) {
+                        eprintln!("error: not blessed: {e}");
+                        return ExitCode::from(2);
+                    }
+                    eprintln!("blessed {} as a reference run", dir.display());
+                }
                 ExitCode::SUCCESS
             }
             Err(HeadlessError::Failed { reason, .. }) => {
                 eprintln!(
-                    "error: simulation failed: {reason} (probes.csv and summary.json keep what was computed)"
+                    "error: simulation failed: {reason} (probes.csv and summary.json keep what was computed){}",
+                    not_checked(&cli)
                 );
                 ExitCode::from(1)
             }
             Err(e @ HeadlessError::Interrupted { .. }) => {
-                eprintln!("{e}; probes.csv and summary.json keep what was computed");
+                eprintln!(
+                    "{e}; probes.csv and summary.json keep what was computed{}",
+                    not_checked(&cli)
+                );
                 // 128 + SIGINT, as a shell reports a process that Ctrl-C ended.
                 ExitCode::from(130)
             }

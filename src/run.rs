@@ -7,7 +7,7 @@ use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 use crate::case::{CaseError, CaseFile, build_scene};
 use crate::mps::probes::Probe;
@@ -84,7 +84,7 @@ fn write_row(out: &mut impl Write, row: &[f64]) -> std::io::Result<()> {
 }
 
 /// Extremes of one probe column over the run.
-#[derive(Clone, Debug, Serialize, PartialEq)]
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
 pub struct ProbeExtremes {
     /// Column name.
     pub column: String,
@@ -107,7 +107,7 @@ pub fn is_noisy_quantity(column: &str) -> bool {
 }
 
 /// Pressure-solve statistics over the run.
-#[derive(Clone, Debug, Default, Serialize, PartialEq)]
+#[derive(Clone, Debug, Default, Serialize, Deserialize, PartialEq)]
 pub struct PpeSummary {
     /// Mean iterations per step.
     pub mean_iterations: f64,
@@ -120,7 +120,7 @@ pub struct PpeSummary {
 }
 
 /// Wedge figures over the run (free fall and constant velocity).
-#[derive(Clone, Debug, Serialize, PartialEq)]
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
 pub struct WedgeSummary {
     /// Downward speed when the keel reached the still-water level, m/s (null if it did not).
     pub impact_velocity: Option<f64>,
@@ -133,7 +133,7 @@ pub struct WedgeSummary {
 }
 
 /// Particle counts by kind.
-#[derive(Clone, Debug, Serialize, PartialEq)]
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
 pub struct ParticleCounts {
     /// Fluid particles (at the end).
     pub fluid: usize,
@@ -148,7 +148,7 @@ pub struct ParticleCounts {
 }
 
 /// `summary.json`.
-#[derive(Clone, Debug, Serialize)]
+#[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct Summary {
     /// Case name.
     pub case: String,
