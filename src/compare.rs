@@ -271,11 +271,13 @@ impl Tolerances {
                     } else {
                         format!("{key}.{inner}")
                     };
-                    let message = e.inner().message().to_string();
                     let message = if value.is_table() {
-                        message
+                        e.inner().message().to_string()
                     } else {
-                        format!("{message}: expected a table with `abs` and/or `rel`")
+                        format!(
+                            "expected a table with `abs` and/or `rel`, found {}",
+                            value.type_str()
+                        )
                     };
                     key_error(full, message)
                 })?;
