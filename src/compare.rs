@@ -462,7 +462,7 @@ pub fn parse_csv(text: &str, path: &Path) -> Result<ProbeHistory, CompareError> 
             ));
         }
         if let Some(previous) = rows.last()
-            && !(row[0] >= previous[0])
+            && row[0].partial_cmp(&previous[0]).is_none_or(|o| o.is_lt())
         {
             return Err(malformed(k + 1, "times must ascend".into()));
         }
@@ -547,7 +547,7 @@ impl Check {
     /// or a missing column): the sort key of the table.
     pub fn ratio(&self) -> f64 {
         match self.deviation {
-            Some(d) if d == 0.0 => 0.0,
+            Some(0.0) => 0.0,
             Some(d) if d.is_nan() => f64::INFINITY,
             Some(d) if self.allowed > 0.0 => d / self.allowed,
             _ => f64::INFINITY,
@@ -817,7 +817,7 @@ pub fn compare_records(
 fn num(v: Option<f64>) -> String {
     match v {
         None => "—".to_string(),
-        Some(v) if v == 0.0 => "0".to_string(),
+        Some(0.0) => "0".to_string(),
         Some(v) if v.fract() == 0.0 && v.abs() < 1e9 => format!("{v:.0}"),
         Some(v) if v.abs() >= 1e-3 && v.abs() < 1e5 => {
             let digits = (3 - v.abs().log10().floor() as i32).max(0) as usize;
@@ -876,7 +876,7 @@ impl Comparison {
             let mut text = String::new();
             for (k, (cell, w)) in cells.iter().zip(widths).enumerate() {
                 let pad = w.saturating_sub(cell.chars().count());
-                if k >= 2 && k <= 5 {
+                if (2..=5).contains(&k) {
                     let _ = write!(text, "{}{cell}  ", " ".repeat(pad));
                 } else {
                     let _ = write!(text, "{cell}{}  ", " ".repeat(pad));

@@ -80,6 +80,50 @@ fn a_changed_courant_number_is_a_regression_naming_the_column() {
 }
 
 #[test]
+fn a_run_with_other_columns_is_a_regression_naming_them() {
+    // The still tank's probes against the dam break's reference: each
+    // column in one folder and not the other fails, named; nothing panics.
+    let out = tempfile::tempdir().expect("temp dir");
+    let r = mps_lab(&[
+        "--no-window",
+        "--quiet",
+        "--case",
+        "cases/hydrostatic.toml",
+        "--until",
+        "0.005",
+        "--compare",
+        REFERENCE,
+        "--out",
+        out.path().to_str().expect("utf-8 path"),
+    ]);
+    let stdout = text(&r.stdout);
+    assert_eq!(r.status.code(), Some(3), "{stdout}{}", text(&r.stderr));
+    let json: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(out.path().join("compare.json")).expect("compare.json"),
+    )
+    .expect("valid JSON");
+    let missing: Vec<&str> = json["checks"]
+        .as_array()
+        .expect("checks")
+        .iter()
+        .filter(|c| c["check"] == "missing")
+        .map(|c| c["column"].as_str().expect("column"))
+        .collect();
+    for column in [
+        "front[m]",
+        "p_left_bottom[Pa]",
+        "p_bottom[Pa]",
+        "h_centre[m]",
+    ] {
+        assert!(missing.contains(&column), "{column} not in {missing:?}");
+    }
+    assert!(
+        stdout.contains("missing (in the reference, not in the run)"),
+        "{stdout}"
+    );
+}
+
+#[test]
 fn a_missing_or_malformed_reference_exits_2_naming_the_file() {
     let out = tempfile::tempdir().expect("temp dir");
     let out_dir = out.path().join("out");
