@@ -1186,7 +1186,7 @@ mod tests {
             ["P1"]
             rel = 0.05
             ["P1[Pa]/noise"]
-            abs = 3.0
+            abs = 3
             ["/noise"]
             rel = 0.2
             ["ppe.mean_iterations"]
@@ -1197,7 +1197,8 @@ mod tests {
         assert_eq!(tol("P1[Pa]", CheckKind::Values), Tolerance::rel(0.05));
         assert_eq!(tol("P2[Pa]", CheckKind::Values), Tolerance::rel(0.01));
         assert_eq!(tol("P2[Pa]", CheckKind::Max), Tolerance::rel(0.01));
-        // NAME/CHECK beats NAME; its missing `rel` comes from `["P1"]`.
+        // NAME/CHECK beats NAME (an integer is a number too); its
+        // missing `rel` comes from `["P1"]`.
         assert_eq!(
             tol("P1[Pa]", CheckKind::Noise),
             Tolerance {
