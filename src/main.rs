@@ -40,6 +40,20 @@ struct Cli {
     /// Override a case value: `--set solver.courant=0.1` (repeatable).
     #[arg(long = "set", value_name = "KEY=VALUE")]
     set: Vec<String>,
+    /// Headless: write `checkpoint.bin` into the output folder every this
+    /// many simulated seconds, so that `--resume` can continue a killed run.
+    #[arg(long, value_name = "SECONDS", requires = "no_window")]
+    checkpoint_every: Option<f64>,
+    /// Headless: continue the run in DIR (its `case.toml` and
+    /// `checkpoint.bin`) where its last checkpoint left it, to the same
+    /// `probes.csv` as a run that was never stopped.
+    #[arg(
+        long,
+        value_name = "DIR",
+        requires = "no_window",
+        conflicts_with_all = ["case", "set", "until", "out"]
+    )]
+    resume: Option<PathBuf>,
     /// Write VTK particle snapshots every this many simulated seconds (headless).
     #[arg(long)]
     vtk_interval: Option<f64>,
@@ -136,6 +150,11 @@ fn bench<T: serde::Serialize>(
 }
 
 fn load_case(cli: &Cli) -> Result<(CaseFile, String), String> {
+    if let Some(dir) = &cli.resume {
+        let path = dir.join("case.toml");
+        let case = CaseFile::load(&path, &[]).map_err(|e| e.to_string())?;
+        return Ok((case, path.display().to_string()));
+    }
     let mut overrides = cli.set.clone();
     if let Some(t) = cli.until {
         overrides.push(format!("case.end_time={t}"));
@@ -227,7 +246,19 @@ fn main() -> ExitCode {
         }
     };
     if cli.no_window {
-        let out_dir = cli.out.clone().unwrap_or_else(|| PathBuf::from("out"));
+        let out_dir = cli
+            .resume
+            .clone()
+            .or_else(|| cli.out.clone())
+            .unwrap_or_else(|| PathBuf::from("out"));
+        if let Some(every) = cli.checkpoint_every
+            && !(every > 0.0 && every.is_finite())
+        {
+            eprintln!(
+                "error: --checkpoint-every must be a positive number of seconds, not {every}"
+            );
+            return ExitCode::from(2);
+        }
         // A bad reference or tolerance file fails now, not after the run.
         let reference = match &cli.compare {
             Some(dir) => match Reference::load(dir, cli.tolerances.as_deref()) {
@@ -264,6 +295,8 @@ fn main() -> ExitCode {
             progress: !cli.quiet,
             vtk_interval: cli.vtk_interval,
             handle_ctrl_c: true,
+            checkpoint_every: cli.checkpoint_every,
+            resume: cli.resume.is_some(),
         };
         return match run_headless(options) {
             Ok(summary) => {

@@ -24,6 +24,14 @@ pub enum RunError {
     /// The simulation failed.
     #[error(transparent)]
     Simulation(#[from] SimError),
+    /// A checkpoint could not be read, or is not of this case.
+    #[error("cannot resume from {path}: {reason}")]
+    Checkpoint {
+        /// The checkpoint file.
+        path: PathBuf,
+        /// What is wrong with it.
+        reason: String,
+    },
     /// An output file could not be written.
     #[error("cannot write {path}: {source}")]
     Output {
@@ -195,6 +203,31 @@ pub struct Summary {
 struct CsvSink {
     path: PathBuf,
     out: BufWriter<File>,
+    /// Bytes of whole rows in the file: a row that fails half-written (a
+    /// full disk) is cut back to this.
+    complete: u64,
+}
+
+impl CsvSink {
+    /// Appends one row; on failure, cuts a half-written row off and
+    /// returns the error (the sink must not be used again).
+    fn append(&mut self, row: &[f64]) -> std::io::Result<()> {
+        let mut line = Vec::with_capacity(16 * row.len());
+        write_row(&mut line, row)?;
+        match self.out.write_all(&line).and_then(|_| self.out.flush()) {
+            Ok(()) => {
+                self.complete += line.len() as u64;
+                Ok(())
+            }
+            Err(e) => Err(e),
+        }
+    }
+
+    /// Drops whatever is buffered and cuts the file back to its whole rows.
+    fn close_after_failure(self) {
+        let (file, _unwritten) = self.out.into_parts();
+        let _ = file.set_len(self.complete);
+    }
 }
 
 /// A simulation with its probes and what it records.
@@ -220,9 +253,46 @@ pub struct Run {
     stepping_time: Duration,
     wedge: Option<WedgeTracker>,
     last_stats: Option<StepStats>,
+    /// Checkpoint file and interval (simulated s), and when the next is due.
+    checkpoint: Option<(PathBuf, f64)>,
+    next_checkpoint_time: f64,
 }
 
-#[derive(Clone, Copy, Debug)]
+/// First bytes of a checkpoint file.
+const CHECKPOINT_MAGIC: &[u8; 8] = b"MPSLABCK";
+/// Layout version of the checkpoint file.
+const CHECKPOINT_FORMAT: u32 = 1;
+/// Name of the checkpoint file in a run folder.
+pub const CHECKPOINT_FILE_NAME: &str = "checkpoint.bin";
+
+/// Everything a run needs to go on where it stopped: the simulation's
+/// state and what the run has recorded (bincode, after a magic number and
+/// a format version). f64s are stored as their bits, so the resumed run
+/// repeats the uninterrupted one to the last digit.
+#[derive(Serialize, Deserialize)]
+struct Checkpoint {
+    /// The case, as TOML with `solver.threads` set to 0: a checkpoint only
+    /// resumes the case it was taken from.
+    case: String,
+    sim: crate::mps::SimulationState,
+    rows: Vec<Vec<f64>>,
+    /// Per column: min, max, time of max (bincode cannot skip the
+    /// summary's optional fields, so not `ProbeExtremes` itself).
+    extremes: Vec<(f64, f64, f64)>,
+    ppe_iterations: u64,
+    ppe: PpeSummary,
+    retries: RetrySummary,
+    stepping_time: f64,
+    wedge: Option<WedgeTracker>,
+    vtk_interval: f64,
+    next_vtk_time: f64,
+    vtk_files: usize,
+    next_vtk_index: usize,
+    checkpoint_interval: f64,
+    next_checkpoint_time: f64,
+}
+
+#[derive(Clone, Copy, Debug, Serialize, Deserialize)]
 struct WedgeTracker {
     previous_keel: f64,
     previous_velocity: f64,
@@ -282,6 +352,8 @@ impl Run {
             stepping_time: Duration::ZERO,
             wedge,
             last_stats: None,
+            checkpoint: None,
+            next_checkpoint_time: f64::INFINITY,
         };
         run.record();
         Ok(run)
@@ -296,9 +368,11 @@ impl Run {
         let mut out = BufWriter::new(File::create(path).map_err(io)?);
         self.history.write_csv(&mut out).map_err(io)?;
         out.flush().map_err(io)?;
+        let complete = out.get_ref().metadata().map_err(io)?.len();
         self.csv = Some(CsvSink {
             path: path.to_path_buf(),
             out,
+            complete,
         });
         Ok(())
     }
@@ -417,14 +491,16 @@ impl Run {
         self.record();
         if let Some(sink) = &mut self.csv {
             let row = self.history.rows.last().expect("a row was just recorded");
-            write_row(&mut sink.out, row)
-                .and_then(|_| sink.out.flush())
-                .map_err(|source| RunError::Output {
-                    path: sink.path.clone(),
-                    source,
-                })?;
+            if let Err(source) = sink.append(row) {
+                // Stop streaming, keeping the whole rows written so far.
+                let sink = self.csv.take().expect("the sink just failed");
+                let path = sink.path.clone();
+                sink.close_after_failure();
+                return Err(RunError::Output { path, source });
+            }
         }
         self.maybe_write_vtk()?;
+        self.maybe_write_checkpoint()?;
         Ok(stats)
     }
 
@@ -468,6 +544,167 @@ impl Run {
         w.max_force = w.max_force.max(body.fluid_force.y);
         w.previous_keel = body.keel.y;
         w.previous_velocity = body.velocity;
+    }
+
+    /// Writes a checkpoint to `path` every `interval` s of simulated time
+    /// from now on (the first after one interval), replacing the last one
+    /// atomically: `--resume` continues from it.
+    pub fn checkpoint_to(&mut self, path: &Path, interval: f64) {
+        self.checkpoint = Some((path.to_path_buf(), interval));
+        self.next_checkpoint_time = self.sim.time() + interval;
+    }
+
+    /// The checkpoint interval, s, if checkpoints are being written.
+    pub fn checkpoint_interval(&self) -> Option<f64> {
+        self.checkpoint.as_ref().map(|c| c.1)
+    }
+
+    fn case_key(&self) -> String {
+        let mut case = self.case.clone();
+        case.solver.threads = 0;
+        case.to_toml()
+    }
+
+    fn maybe_write_checkpoint(&mut self) -> Result<(), RunError> {
+        let Some((path, interval)) = self.checkpoint.clone() else {
+            return Ok(());
+        };
+        if self.sim.time() + 1e-12 < self.next_checkpoint_time {
+            return Ok(());
+        }
+        while self.next_checkpoint_time <= self.sim.time() + 1e-12 {
+            self.next_checkpoint_time += interval;
+        }
+        self.write_checkpoint(&path, interval)
+    }
+
+    /// Writes a checkpoint of the run as it stands to `path`, atomically.
+    pub fn write_checkpoint(&self, path: &Path, interval: f64) -> Result<(), RunError> {
+        let checkpoint = Checkpoint {
+            case: self.case_key(),
+            sim: self.sim.state(),
+            rows: self.history.rows.clone(),
+            extremes: self
+                .extremes
+                .iter()
+                .map(|e| (e.min, e.max, e.time_of_max))
+                .collect(),
+            ppe_iterations: self.ppe_iterations,
+            ppe: self.ppe.clone(),
+            retries: self.retries.clone(),
+            stepping_time: self.stepping_time.as_secs_f64(),
+            wedge: self.wedge,
+            vtk_interval: self.vtk_interval,
+            next_vtk_time: self.next_vtk_time,
+            vtk_files: self.vtk_files,
+            next_vtk_index: self.next_vtk_index,
+            checkpoint_interval: interval,
+            next_checkpoint_time: self.next_checkpoint_time,
+        };
+        let mut bytes = CHECKPOINT_MAGIC.to_vec();
+        bytes.extend_from_slice(&CHECKPOINT_FORMAT.to_le_bytes());
+        bincode::serialize_into(&mut bytes, &checkpoint).map_err(|e| RunError::Output {
+            path: path.to_path_buf(),
+            source: std::io::Error::other(e),
+        })?;
+        write_atomically(path, &bytes).map_err(|source| RunError::Output {
+            path: path.to_path_buf(),
+            source,
+        })
+    }
+
+    /// Continues from the checkpoint at `path`, taken from a run of this
+    /// same case: the simulation, the probe history and every figure the
+    /// summary needs are restored; checkpoints go on at the stored
+    /// interval into the same file. Call before streaming the CSV
+    /// ([`Self::stream_csv_resumed`]).
+    pub fn resume_from(&mut self, path: &Path) -> Result<(), RunError> {
+        let bad = |reason: String| RunError::Checkpoint {
+            path: path.to_path_buf(),
+            reason,
+        };
+        let bytes = std::fs::read(path).map_err(|e| bad(e.to_string()))?;
+        let header = CHECKPOINT_MAGIC.len() + 4;
+        if bytes.len() < header || &bytes[..CHECKPOINT_MAGIC.len()] != CHECKPOINT_MAGIC {
+            return Err(bad("not an mps-lab checkpoint".into()));
+        }
+        let format = u32::from_le_bytes(bytes[8..12].try_into().expect("4 bytes"));
+        if format != CHECKPOINT_FORMAT {
+            return Err(bad(format!(
+                "checkpoint format {format}, this build reads {CHECKPOINT_FORMAT}"
+            )));
+        }
+        let c: Checkpoint =
+            bincode::deserialize(&bytes[header..]).map_err(|e| bad(format!("damaged: {e}")))?;
+        if c.case != self.case_key() {
+            return Err(bad(
+                "it was taken from another case (or the case file was edited since)".into(),
+            ));
+        }
+        if c.rows.is_empty()
+            || c.rows.iter().any(|r| r.len() != self.history.columns.len())
+            || c.extremes.len() != self.extremes.len()
+        {
+            return Err(bad("its probe rows do not match the case's probes".into()));
+        }
+        self.sim.restore(c.sim);
+        self.history.rows = c.rows;
+        for (e, (min, max, time_of_max)) in self.extremes.iter_mut().zip(c.extremes) {
+            (e.min, e.max, e.time_of_max) = (min, max, time_of_max);
+        }
+        self.ppe_iterations = c.ppe_iterations;
+        self.ppe = c.ppe;
+        self.retries = c.retries;
+        self.stepping_time = Duration::from_secs_f64(c.stepping_time.max(0.0));
+        self.wedge = c.wedge;
+        self.vtk_interval = c.vtk_interval;
+        self.next_vtk_time = c.next_vtk_time;
+        self.vtk_files = c.vtk_files;
+        self.next_vtk_index = c.next_vtk_index;
+        self.checkpoint = Some((path.to_path_buf(), c.checkpoint_interval));
+        self.next_checkpoint_time = c.next_checkpoint_time;
+        Ok(())
+    }
+
+    /// Streams probe rows to the `path` a resumed run wrote before: the file
+    /// is cut back to its header and the rows the checkpoint holds (the
+    /// rows after it are recomputed, to the same bits), then appended to.
+    pub fn stream_csv_resumed(&mut self, path: &Path) -> Result<(), RunError> {
+        let io = |source| RunError::Output {
+            path: path.to_path_buf(),
+            source,
+        };
+        let text = std::fs::read(path).map_err(io)?;
+        let keep_lines = 1 + self.history.rows.len();
+        let cut = text
+            .iter()
+            .enumerate()
+            .filter(|(_, b)| **b == b'\n')
+            .nth(keep_lines - 1)
+            .map(|(k, _)| k + 1)
+            .ok_or_else(|| RunError::Checkpoint {
+                path: path.to_path_buf(),
+                reason: format!(
+                    "it holds fewer than the checkpoint's {} rows",
+                    self.history.rows.len()
+                ),
+            })?;
+        let file = std::fs::OpenOptions::new()
+            .write(true)
+            .open(path)
+            .map_err(io)?;
+        file.set_len(cut as u64).map_err(io)?;
+        drop(file);
+        let file = std::fs::OpenOptions::new()
+            .append(true)
+            .open(path)
+            .map_err(io)?;
+        self.csv = Some(CsvSink {
+            path: path.to_path_buf(),
+            out: BufWriter::new(file),
+            complete: cut as u64,
+        });
+        Ok(())
     }
 
     fn maybe_write_vtk(&mut self) -> Result<(), RunError> {
@@ -553,8 +790,40 @@ impl Summary {
             source,
         };
         let text = serde_json::to_string_pretty(self).map_err(|e| io(std::io::Error::other(e)))?;
-        write_atomically(path, (text + "\n").as_bytes()).map_err(io)
+        let bytes = (text + "\n").into_bytes();
+        write_atomically(path, &bytes).or_else(|first| {
+            // A full disk has no room for the temporary copy: write over
+            // the file in place, into the room `reserve` kept for it.
+            if path.is_file() {
+                write_in_place(path, &bytes).map_err(|_| io(first))
+            } else {
+                Err(io(first))
+            }
+        })
     }
+
+    /// Writes this summary (of a run just started: status `running`)
+    /// padded with spaces to twice its size, so that the final one still
+    /// fits if the disk fills up during the run.
+    pub fn reserve(&self, path: &Path) -> Result<(), RunError> {
+        let io = |source| RunError::Output {
+            path: path.to_path_buf(),
+            source,
+        };
+        let text = serde_json::to_string_pretty(self).map_err(|e| io(std::io::Error::other(e)))?;
+        let mut bytes = (text + "\n").into_bytes();
+        bytes.resize(2 * bytes.len(), b' ');
+        write_atomically(path, &bytes).map_err(io)
+    }
+}
+
+/// Overwrites `path` from its start and cuts it to `bytes`, without
+/// freeing its blocks first (so it fits where the old content was).
+fn write_in_place(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
+    let mut file = std::fs::OpenOptions::new().write(true).open(path)?;
+    file.write_all(bytes)?;
+    file.set_len(bytes.len() as u64)?;
+    file.sync_all()
 }
 
 /// Writes `bytes` to `path` so that a reader sees the old file or the new

@@ -50,6 +50,8 @@ fn front_errors() -> (Vec<(f64, f64, f64)>, f64) {
         progress: false,
         vtk_interval: None,
         handle_ctrl_c: false,
+        checkpoint_every: None,
+        resume: false,
     };
     run_headless(options).expect("dam break runs");
     let csv = std::fs::read_to_string(out.path().join("probes.csv")).expect("probes.csv");

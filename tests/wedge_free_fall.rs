@@ -59,6 +59,8 @@ fn drop_run() -> &'static DropRun {
             progress: false,
             vtk_interval: None,
             handle_ctrl_c: false,
+            checkpoint_every: None,
+            resume: false,
         })
         .expect("the 45 degree drop runs to its end time");
         let text = std::fs::read_to_string(out.path().join("summary.json")).expect("summary.json");

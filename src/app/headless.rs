@@ -10,7 +10,7 @@ use bevy::prelude::*;
 
 use super::{MpsPlugin, Pacing, SimRun, SimStatus};
 use crate::case::CaseFile;
-use crate::run::{Run, RunError, Summary};
+use crate::run::{CHECKPOINT_FILE_NAME, Run, RunError, Summary};
 
 /// What a headless run needs.
 #[derive(Clone, Debug)]
@@ -30,6 +30,14 @@ pub struct HeadlessOptions {
     /// progress and writes `summary.json` with status `interrupted`; a
     /// second one exits at once.
     pub handle_ctrl_c: bool,
+    /// Write `checkpoint.bin` into the output folder every this many
+    /// simulated seconds (`--checkpoint-every`).
+    pub checkpoint_every: Option<f64>,
+    /// Continue the run whose folder `out_dir` is from its
+    /// `checkpoint.bin` (`--resume`): `probes.csv` is cut back to the
+    /// checkpoint and continued; the finished run's files are the
+    /// uninterrupted run's.
+    pub resume: bool,
 }
 
 /// How a headless run ended.
@@ -66,10 +74,20 @@ pub fn run_headless(options: HeadlessOptions) -> Result<Summary, HeadlessError> 
         source,
     })?;
     let mut run = Run::new(options.case.clone(), &options.source)?;
-    let mut as_run = options.case.clone();
-    as_run.solver.threads = run.sim().threads();
-    write_case(&as_run, &options.source, &out.join("case.toml"))?;
-    run.stream_csv(&out.join("probes.csv"))?;
+    let checkpoint = out.join(CHECKPOINT_FILE_NAME);
+    if options.resume {
+        run.resume_from(&checkpoint)?;
+        run.stream_csv_resumed(&out.join("probes.csv"))?;
+    } else {
+        let mut as_run = options.case.clone();
+        as_run.solver.threads = run.sim().threads();
+        write_case(&as_run, &options.source, &out.join("case.toml"))?;
+        run.stream_csv(&out.join("probes.csv"))?;
+    }
+    if let Some(every) = options.checkpoint_every {
+        run.checkpoint_to(&checkpoint, every);
+    }
+    run.summary("running").reserve(&out.join("summary.json"))?;
     let interval = options
         .vtk_interval
         .unwrap_or(options.case.output.vtk_interval);
@@ -113,6 +131,10 @@ pub fn run_headless(options: HeadlessOptions) -> Result<Summary, HeadlessError> 
             };
             let summary = Box::new(run.summary(&status));
             summary.write(&out.join("summary.json"))?;
+            if finished && run.checkpoint_interval().is_some() {
+                // Done: nothing left to resume.
+                let _ = std::fs::remove_file(&checkpoint);
+            }
             return match error {
                 Some(reason) if failed => Err(HeadlessError::Failed { reason, summary }),
                 _ if finished => Ok(*summary),

@@ -5,7 +5,7 @@ use glam::DVec2;
 use super::particles::ParticleKind;
 
 /// How a rigid body moves (one vertical degree of freedom).
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub enum BodyMotion {
     /// Gravity plus the vertical fluid force, with the whole falling mass per
     /// metre of span (kg/m): `M dV/dt = -M g + F_y`.
@@ -21,7 +21,7 @@ pub enum BodyMotion {
 
 /// Particles of a body in its own frame (keel at the origin), with the face
 /// each surface particle belongs to.
-#[derive(Clone, Debug, Default)]
+#[derive(Clone, Debug, Default, serde::Serialize, serde::Deserialize)]
 pub struct BodyShape {
     /// Offset of each particle from the body's reference point (the keel), m.
     pub offsets: Vec<DVec2>,
@@ -59,7 +59,7 @@ pub struct BodyShape {
 /// drop-test model's V-bottom sits on a box): a bare triangle tapers to zero
 /// thickness at the chines, where no layer of particles fits, and water
 /// flows through it.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Wedge {
     /// Deadrise angle β, rad.
     pub deadrise: f64,
@@ -351,7 +351,7 @@ impl Wedge {
 
 /// A rigid body in the scene: its particles are the contiguous range
 /// `first_particle..first_particle + shape.offsets.len()` of the particle arrays.
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
 pub struct RigidBody {
     /// Geometry of the wedge.
     pub wedge: Wedge,
@@ -370,10 +370,11 @@ pub struct RigidBody {
     /// Fluid force of the last step, N per metre of span:
     /// `F = Σ_k P_k^face s_k (-n_k)` over the surface particles `k`, with `s_k`
     /// the face length the particle stands for and `n_k` the face's outward
-    /// normal. `P_k^face` is the particle's pressure carried from its centre,
-    /// `δ = l0/2` behind the face, out to the face with the pressure gradient
-    /// a rigid wall imposes on the water, `∇P·n = ρ (g - a_body)·n`:
-    /// `P_k^face = P_k + ρ δ (g - a_body)·n_k`, on wetted particles (`P_k > 0`).
+    /// normal. `P_k^face` is the particle's pressure carried from its centre
+    /// (about `l0/2` behind the face) to the centroid of its face stretches,
+    /// `d_k` away ([`BodyShape::face_offsets`]), with the hydrostatic
+    /// gradient of the body's frame: `P_k^face = P_k + ρ (g - a_body)·d_k`,
+    /// on wetted particles (`P_k > 0`).
     pub fluid_force: DVec2,
 }
 

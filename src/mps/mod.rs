@@ -23,5 +23,6 @@ pub use neighbours::{Aabb, CellGrid, NeighbourList};
 pub use particles::{ParticleKind, Particles, PressureCondition};
 pub use settings::{LaplacianModel, PressureSource, SolverSettings, SurfaceDetection};
 pub use simulation::{
-    FluidProperties, LiveSettings, PhaseTimes, SimError, Simulation, SimulationSetup, StepStats,
+    FluidProperties, LiveSettings, PhaseTimes, SimError, Simulation, SimulationSetup,
+    SimulationState, StepStats,
 };

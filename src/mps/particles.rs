@@ -50,7 +50,7 @@ impl ParticleKind {
 }
 
 /// Boundary condition of a particle in the last pressure solve.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub enum PressureCondition {
     /// An unknown of the pressure equation.
     Interior,
@@ -65,7 +65,7 @@ pub enum PressureCondition {
 /// in every array. Particles are never reordered; the only deletion is of
 /// fluid particles that leave a domain whose settings remove them
 /// ([`Self::remove`]), which shifts the indices after them down.
-#[derive(Clone, Debug, Default)]
+#[derive(Clone, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Particles {
     /// Particle kind.
     pub kind: Vec<ParticleKind>,

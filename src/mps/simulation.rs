@@ -215,11 +215,28 @@ impl SimError {
 }
 
 /// What the body-energy check compares with.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 struct BodyEnergy {
     keel: f64,
     velocity: f64,
     lowest_keel: f64,
+}
+
+/// Everything that evolves in a simulation, for a checkpoint: with the
+/// same setup, [`Simulation::restore`] continues bit for bit as the run it
+/// was taken from (neighbour lists and the pressure equation are rebuilt
+/// every step from the particles).
+#[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
+pub struct SimulationState {
+    settings: SolverSettings,
+    particles: Particles,
+    body: Option<RigidBody>,
+    time: f64,
+    steps: u64,
+    removed_fluid: usize,
+    dt_scale: f64,
+    retries: usize,
+    body_energy: Option<BodyEnergy>,
 }
 
 /// The state a step starts from, kept to redo a failed step.
@@ -498,6 +515,39 @@ impl Simulation {
         );
     }
 
+    /// The evolving state, for a checkpoint.
+    pub fn state(&self) -> SimulationState {
+        SimulationState {
+            settings: self.settings,
+            particles: self.particles.clone(),
+            body: self.body.clone(),
+            time: self.time,
+            steps: self.steps,
+            removed_fluid: self.removed_fluid,
+            dt_scale: self.dt_scale,
+            retries: self.retries,
+            body_energy: self.body_energy,
+        }
+    }
+
+    /// Continues from a checkpoint's state (taken from a simulation of the
+    /// same case). The thread count stays this simulation's.
+    pub fn restore(&mut self, state: SimulationState) {
+        self.settings = SolverSettings {
+            threads: self.settings.threads,
+            ..state.settings
+        };
+        self.particles = state.particles;
+        self.body = state.body;
+        self.time = state.time;
+        self.steps = state.steps;
+        self.removed_fluid = state.removed_fluid;
+        self.dt_scale = state.dt_scale;
+        self.retries = state.retries;
+        self.body_energy = state.body_energy;
+        self.fit_work_space();
+    }
+
     /// Steps redone with a smaller time step so far.
     pub fn retries(&self) -> usize {
         self.retries
@@ -511,6 +561,18 @@ impl Simulation {
     pub fn step(&mut self) -> Result<StepStats, SimError> {
         let pool = Arc::clone(&self.pool);
         pool.install(|| self.step_with_retries())
+    }
+
+    /// The per-particle work arrays sized to the particles.
+    fn fit_work_space(&mut self) {
+        let n = self.particles.len();
+        for v in [
+            &mut self.viscous_acceleration,
+            &mut self.collision_velocity_change,
+            &mut self.pressure_velocity_change,
+        ] {
+            v.resize(n, DVec2::ZERO);
+        }
     }
 
     fn save_start(&mut self) {
@@ -529,14 +591,7 @@ impl Simulation {
         self.steps = self.start.steps;
         self.removed_fluid = self.start.removed_fluid;
         self.body_energy = self.start.body_energy;
-        let n = self.particles.len();
-        for v in [
-            &mut self.viscous_acceleration,
-            &mut self.collision_velocity_change,
-            &mut self.pressure_velocity_change,
-        ] {
-            v.resize(n, DVec2::ZERO);
-        }
+        self.fit_work_space();
     }
 
     fn step_with_retries(&mut self) -> Result<StepStats, SimError> {
