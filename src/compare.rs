@@ -1033,6 +1033,7 @@ mod tests {
                 max_residual: 1e-7,
                 unconverged_steps: 0,
             },
+            retries: Default::default(),
             wedge: None,
         };
         RunRecord {

@@ -82,7 +82,9 @@ impl Cell {
 
 /// The pairwise design: greedily, the cell that covers most factor-level
 /// pairs not yet covered, the cheapest among equals, until every pair is
-/// covered; then the cheapest unused cells up to `at_least` cells.
+/// covered; then, up to `at_least` cells, the cell that adds most new
+/// level triples (of any three factors), again cheapest among equals, so
+/// the extra cells vary rather than repeat the cheapest corner.
 /// Deterministic.
 pub fn design(at_least: usize) -> Vec<Cell> {
     let mut all = Vec::new();
@@ -150,10 +152,35 @@ pub fn design(at_least: usize) -> Vec<Cell> {
         }
         chosen.push(all[best]);
     }
-    let mut rest: Vec<usize> = (0..all.len()).filter(|&k| !used[k]).collect();
-    rest.sort_by(|&a, &b| all[a].cost().total_cmp(&all[b].cost()));
-    for k in rest.into_iter().take(at_least.saturating_sub(chosen.len())) {
-        chosen.push(all[k]);
+    let triples_of = |c: &Cell| {
+        let l = c.levels();
+        let mut out = Vec::with_capacity(10);
+        for a in 0..5 {
+            for b in a + 1..5 {
+                for d in b + 1..5 {
+                    out.push((a, l[a], b, l[b], d, l[d]));
+                }
+            }
+        }
+        out
+    };
+    let mut seen: std::collections::BTreeSet<_> = chosen.iter().flat_map(triples_of).collect();
+    while chosen.len() < at_least {
+        let Some((best, _)) = all
+            .iter()
+            .enumerate()
+            .filter(|(k, _)| !used[*k])
+            .map(|(k, c)| {
+                let new = triples_of(c).iter().filter(|t| !seen.contains(t)).count();
+                (k, (new, -c.cost()))
+            })
+            .max_by(|a, b| a.1.0.cmp(&b.1.0).then(a.1.1.total_cmp(&b.1.1)))
+        else {
+            break;
+        };
+        used[best] = true;
+        seen.extend(triples_of(&all[best]));
+        chosen.push(all[best]);
     }
     chosen
 }

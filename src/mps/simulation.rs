@@ -188,6 +188,21 @@ pub enum SimError {
         /// Simulated time, s.
         time: f64,
     },
+    /// The body came within half a spacing of the tank's wall particles:
+    /// bodies and walls do not collide in this model, so the run cannot go
+    /// on; a deeper or wider tank (or a lighter body, a lower drop) can.
+    #[error(
+        "the wedge reached the tank's wall or floor at ({x:.4}, {y:.4}) m at t = {time:.5} s: \
+         bodies and walls do not collide; the tank is too small for this drop"
+    )]
+    BodyHitWall {
+        /// Where, m.
+        x: f64,
+        /// Where, m.
+        y: f64,
+        /// Simulated time, s.
+        time: f64,
+    },
     /// A step still failed after its retries with smaller time steps; the
     /// simulation is back at the step's start.
     #[error("{cause} (after {retries} retries, the last at Δt = {last_dt:.3e} s)")]
@@ -205,6 +220,12 @@ pub enum SimError {
 }
 
 impl SimError {
+    /// Whether a smaller time step may avoid it (not when the body has
+    /// reached a wall).
+    pub fn retryable(&self) -> bool {
+        !matches!(self, SimError::BodyHitWall { .. } | SimError::ThreadPool(_))
+    }
+
     /// The failure itself, under any retries.
     pub fn cause(&self) -> &SimError {
         match self {
@@ -610,7 +631,7 @@ impl Simulation {
                 Err(cause) => {
                     let last_dt = self.dt_for_speed(self.start_max_speed()) * scale;
                     self.restore_start();
-                    if retries == max_retries {
+                    if retries == max_retries || !cause.retryable() {
                         self.retries += retries;
                         return Err(if retries == 0 {
                             cause
@@ -672,6 +693,32 @@ impl Simulation {
                 limit: self.settings.max_step_displacement,
                 time: self.time,
             });
+        }
+        Ok(())
+    }
+
+    /// Fails if a body particle is within `l0/2` of a wall or dummy wall
+    /// particle (neighbour lists of the predicted positions, which reach
+    /// further than that).
+    fn check_body_clearance(&self) -> Result<(), SimError> {
+        let Some(body) = &self.body else {
+            return Ok(());
+        };
+        let p = &self.particles;
+        let limit = 0.5 * self.settings.l0;
+        for i in body.particle_range() {
+            let hit = self.neighbours.of(i).iter().any(|&j| {
+                let j = j as usize;
+                matches!(p.kind[j], ParticleKind::Wall | ParticleKind::DummyWall)
+                    && p.position[j].distance_squared(p.position[i]) < limit * limit
+            });
+            if hit {
+                return Err(SimError::BodyHitWall {
+                    x: p.position[i].x,
+                    y: p.position[i].y,
+                    time: self.time,
+                });
+            }
         }
         Ok(())
     }
@@ -876,6 +923,7 @@ impl Simulation {
         self.time += dt;
         self.steps += 1;
         self.check_particles()?;
+        self.check_body_clearance()?;
         self.check_displacement()?;
         self.check_body_energy()?;
         phases.correction += t.elapsed();

@@ -1,0 +1,75 @@
+//! A bounded random-case solver fuzz: random wedges, drops, masses, time
+//! steps and pressure schemes at a coarse l0, 60 steps each. Never a
+//! panic, never a hang: each case either steps, or stops with an error
+//! that says why, and leaves finite particles behind.
+
+use proptest::prelude::*;
+
+use mps_lab::case::{CaseFile, DEFAULT_CASE, DEFAULT_CASE_NAME};
+use mps_lab::run::Run;
+
+fn overrides() -> impl Strategy<Value = Vec<String>> {
+    (
+        (5.0f64..=85.0, 0.0f64..=2.0, 1.0f64..=500.0),
+        (prop_oneof![Just(0.03), Just(0.04)], 0.05f64..=1.0),
+        (
+            prop_oneof![Just("density"), Just("higher_order"), Just("mixed")],
+            prop_oneof![Just("standard"), Just("higher_order")],
+            prop_oneof![Just("number_density"), Just("neighbour_distribution")],
+        ),
+        (
+            any::<bool>(),
+            prop_oneof![Just(1490.7), Just(20.0)],
+            0usize..=4,
+        ),
+    )
+        .prop_map(
+            |(
+                (deadrise, height, mass),
+                (l0, courant),
+                (source, laplacian, surface),
+                (ds, c, retries),
+            )| {
+                vec![
+                    format!("wedge.deadrise_deg={deadrise}"),
+                    format!("wedge.drop_height={height}"),
+                    format!("wedge.mass_per_metre={mass}"),
+                    format!("solver.l0={l0}"),
+                    format!("solver.courant={courant}"),
+                    format!("solver.pressure_source=\"{source}\""),
+                    format!("solver.laplacian=\"{laplacian}\""),
+                    format!("solver.surface_detection=\"{surface}\""),
+                    format!("solver.dynamic_stabilization={ds}"),
+                    format!("solver.sound_speed={c}"),
+                    format!("solver.max_retries={retries}"),
+                    "wedge.probe_distances=[0.02]".to_string(),
+                    "solver.threads=2".to_string(),
+                ]
+            },
+        )
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 24, failure_persistence: None, ..ProptestConfig::default() })]
+
+    #[test]
+    fn random_cases_step_or_stop_with_a_reason(set in overrides()) {
+        let case = CaseFile::parse(DEFAULT_CASE, DEFAULT_CASE_NAME, &set)
+            .map_err(|e| TestCaseError::fail(format!("{set:?}: {e}")))?;
+        let mut run = Run::new(case, "fuzz").map_err(|e| TestCaseError::fail(e.to_string()))?;
+        for _ in 0..60 {
+            if run.finished() {
+                break;
+            }
+            if let Err(e) = run.step() {
+                prop_assert!(e.to_string().len() > 10, "{set:?}: no reason: {e}");
+                break;
+            }
+        }
+        let p = run.sim().particles();
+        prop_assert!(p.position.iter().all(|x| x.is_finite()), "{set:?}");
+        prop_assert!(p.pressure.iter().all(|x| x.is_finite()), "{set:?}");
+        let summary = run.summary("fuzz");
+        prop_assert!(summary.simulated_time.is_finite());
+    }
+}
