@@ -1,5 +1,7 @@
 //! A bounded random-case solver fuzz: random wedges, drops, masses, time
-//! steps and pressure schemes at a coarse l0, 60 steps each. Never a
+//! steps and pressure schemes at a coarse l0, 150 steps each (drops of up
+//! to 0.1 m, reaching the water at up to 6.3 m/s, so that each gets to
+//! the impact). Never a
 //! panic, never a hang: each case either steps, or stops with an error
 //! that says why, and leaves finite particles behind.
 
@@ -10,7 +12,7 @@ use mps_lab::run::Run;
 
 fn overrides() -> impl Strategy<Value = Vec<String>> {
     (
-        (5.0f64..=85.0, 0.0f64..=2.0, 1.0f64..=500.0),
+        (5.0f64..=85.0, 0.0f64..=0.1, 1.0f64..=500.0, 0.0f64..=6.3),
         (prop_oneof![Just(0.03), Just(0.04)], 0.05f64..=1.0),
         (
             prop_oneof![Just("density"), Just("higher_order"), Just("mixed")],
@@ -25,7 +27,7 @@ fn overrides() -> impl Strategy<Value = Vec<String>> {
     )
         .prop_map(
             |(
-                (deadrise, height, mass),
+                (deadrise, height, mass, speed),
                 (l0, courant),
                 (source, laplacian, surface),
                 (ds, c, retries),
@@ -34,6 +36,11 @@ fn overrides() -> impl Strategy<Value = Vec<String>> {
                     format!("wedge.deadrise_deg={deadrise}"),
                     format!("wedge.drop_height={height}"),
                     format!("wedge.mass_per_metre={mass}"),
+                    // Up to a 2 m drop's speed, reached at the water.
+                    format!(
+                        "wedge.impact_velocity={}",
+                        speed.max((2.0f64 * 9.81 * height).sqrt())
+                    ),
                     format!("solver.l0={l0}"),
                     format!("solver.courant={courant}"),
                     format!("solver.pressure_source=\"{source}\""),
@@ -57,7 +64,7 @@ proptest! {
         let case = CaseFile::parse(DEFAULT_CASE, DEFAULT_CASE_NAME, &set)
             .map_err(|e| TestCaseError::fail(format!("{set:?}: {e}")))?;
         let mut run = Run::new(case, "fuzz").map_err(|e| TestCaseError::fail(e.to_string()))?;
-        for _ in 0..60 {
+        for _ in 0..150 {
             if run.finished() {
                 break;
             }

@@ -922,8 +922,10 @@ impl Simulation {
         self.move_body(dt);
         self.time += dt;
         self.steps += 1;
-        self.check_particles()?;
+        // Before check_particles, which may delete escaped fluid and so
+        // shift the indices the neighbour lists hold.
         self.check_body_clearance()?;
+        self.check_particles()?;
         self.check_displacement()?;
         self.check_body_energy()?;
         phases.correction += t.elapsed();
