@@ -1,5 +1,6 @@
 //! `--no-window`: the simulation plugin under `MinimalPlugins`, stepped as
-//! fast as the machine allows, writing `case.toml` (the case as run),
+//! fast as the machine allows on the same solver thread as the window's
+//! (`Pacing::Unpaced`), writing `case.toml` (the case as run),
 //! `probes.csv` (streamed) and `summary.json` (at the end).
 
 use std::io::Write;
@@ -8,6 +9,7 @@ use std::time::Instant;
 
 use bevy::prelude::*;
 
+use super::worker::Frame;
 use super::{MpsPlugin, Pacing, SimRun, SimStatus};
 use crate::case::CaseFile;
 use crate::run::{Run, RunError, Summary};
@@ -80,7 +82,7 @@ pub fn run_headless(options: HeadlessOptions) -> Result<Summary, HeadlessError> 
 
     let mut app = App::new();
     app.add_plugins(MinimalPlugins)
-        .insert_resource(SimRun(run))
+        .insert_resource(SimRun::new(run))
         .add_plugins(MpsPlugin {
             pacing: Pacing::Unpaced,
         });
@@ -96,10 +98,10 @@ pub fn run_headless(options: HeadlessOptions) -> Result<Summary, HeadlessError> 
         app.update();
         let status = app.world().resource::<SimStatus>();
         let (failed, finished, error) = (status.failed, status.finished, status.error.clone());
-        let run = &app.world().resource::<SimRun>().0;
+        let run = app.world().resource::<SimRun>();
         if options.progress && (last_draw.elapsed().as_millis() >= 200 || finished || failed) {
             last_draw = Instant::now();
-            draw_progress(run, end_time, started);
+            draw_progress(run.frame(), end_time, started);
         }
         let interrupted = app.should_exit().is_some();
         if failed || finished || interrupted {
@@ -111,7 +113,13 @@ pub fn run_headless(options: HeadlessOptions) -> Result<Summary, HeadlessError> 
                 _ if finished => "completed".to_string(),
                 _ => "interrupted".to_string(),
             };
-            let summary = Box::new(run.summary(&status));
+            // The step in progress ends; the summary is of the run after it.
+            run.hold();
+            let summary = {
+                let status = status.clone();
+                run.query(move |run| Box::new(run.summary(&status)))
+                    .expect("the solver thread answers")
+            };
             summary.write(&out.join("summary.json"))?;
             return match error {
                 Some(reason) if failed => Err(HeadlessError::Failed { reason, summary }),
@@ -138,13 +146,13 @@ fn write_case(case: &CaseFile, source: &str, path: &std::path::Path) -> Result<(
     })
 }
 
-fn draw_progress(run: &Run, end_time: f64, started: Instant) {
-    let t = run.sim().time();
+fn draw_progress(frame: &Frame, end_time: f64, started: Instant) {
+    let t = frame.time;
     let fraction = (t / end_time).clamp(0.0, 1.0);
     let width = 30;
     let filled = (fraction * width as f64).round() as usize;
-    let steps = run.sim().steps().max(1);
-    let per_step = run.stepping_time().as_secs_f64() * 1e3 / steps as f64;
+    let steps = frame.steps.max(1);
+    let per_step = frame.stepping_time.as_secs_f64() * 1e3 / steps as f64;
     let mut err = std::io::stderr().lock();
     let _ = write!(
         err,

@@ -1,13 +1,15 @@
 //! The Bevy layer: the simulation plugin shared by the window and the
 //! headless runner, and the sandbox window itself.
 //!
-//! Thin glue: systems read resources, call the solver through [`Run`], and
-//! write results. Nothing here computes physics.
+//! Thin glue: systems read resources, send requests to the solver thread
+//! that owns the [`Run`] ([`worker`]), and show what it published. Nothing
+//! here computes physics, and no frame waits on a step.
 
 pub mod headless;
 pub mod render;
 pub mod ui;
 pub mod window;
+pub mod worker;
 
 use std::time::{Duration, Instant};
 
@@ -16,20 +18,45 @@ use bevy::prelude::*;
 use crate::case::{CaseFile, MotionType, WedgeSection};
 use crate::mps::StepStats;
 use crate::run::Run;
+use worker::RunHandle;
 
-/// How the simulation is paced.
+/// How the simulation is paced. Either way the solver steps on its own
+/// thread ([`worker`]); the pacing only decides how many steps it is asked for.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Pacing {
-    /// Window: a `FixedUpdate` system advances simulated time by
-    /// `speed × Δt_fixed` each tick, within a per-frame wall-time budget.
+    /// Window: a `FixedUpdate` system asks for `speed × Δt_fixed` more
+    /// simulated seconds each tick, never waiting on the solver.
     RealTime,
-    /// Headless: an `Update` system steps as fast as the machine allows.
+    /// Headless: an `Update` system asks for steps without end and waits
+    /// for the next one (it has nothing to draw).
     Unpaced,
 }
 
-/// The running simulation (with its probes and records).
+/// The running simulation: a handle to the solver thread that owns the
+/// [`Run`], with the latest [`Frame`](worker::Frame) it published and a
+/// mirror of the probe history.
 #[derive(Resource)]
-pub struct SimRun(pub Run);
+pub struct SimRun(pub RunHandle);
+
+impl SimRun {
+    /// Starts the solver thread on `run`.
+    pub fn new(run: Run) -> Self {
+        Self(RunHandle::new(run))
+    }
+}
+
+impl std::ops::Deref for SimRun {
+    type Target = RunHandle;
+    fn deref(&self) -> &RunHandle {
+        &self.0
+    }
+}
+
+impl std::ops::DerefMut for SimRun {
+    fn deref_mut(&mut self) -> &mut RunHandle {
+        &mut self.0
+    }
+}
 
 /// The sandbox's own clock: pause, single step, speed.
 #[derive(Resource, Clone, Debug)]
@@ -40,8 +67,10 @@ pub struct SimClock {
     pub speed: f64,
     /// Do one step at the next tick, even when paused.
     pub step_once: bool,
-    /// Most wall time the solver may take per rendered frame.
-    pub frame_budget: Duration,
+    /// How far the solver may trail the wanted time, in real seconds at
+    /// the present speed, before the backlog is dropped and the status
+    /// says it is behind.
+    pub max_lag: Duration,
 }
 
 impl Default for SimClock {
@@ -50,7 +79,7 @@ impl Default for SimClock {
             paused: false,
             speed: 1.0,
             step_once: false,
-            frame_budget: Duration::from_millis(25),
+            max_lag: Duration::from_millis(100),
         }
     }
 }
@@ -64,7 +93,7 @@ pub struct SimStatus {
     pub steps_per_second: f64,
     /// Simulated seconds per wall second over the last second.
     pub real_time_factor: f64,
-    /// The wanted speed could not be kept within the frame budget.
+    /// The solver trails the wanted speed by more than `SimClock::max_lag`.
     pub behind: bool,
     /// The last failure (of a step or of a command), shown to the user.
     pub error: Option<String>,
@@ -76,10 +105,6 @@ pub struct SimStatus {
     window_steps: u64,
     window_sim_start: f64,
 }
-
-/// Wall time the solver used in this frame.
-#[derive(Resource, Default)]
-struct FrameSpent(Duration);
 
 /// A wedge to drop, from the panel.
 #[derive(Clone, Debug, PartialEq)]
@@ -121,9 +146,10 @@ pub struct SceneRebuilt;
 /// System sets of the plugin, in order.
 #[derive(SystemSet, Clone, Copy, Debug, PartialEq, Eq, Hash)]
 pub enum SimSet {
-    /// Commands applied.
+    /// Commands sent to the solver thread, then its latest frame taken
+    /// (and `SceneRebuilt` sent for a rebuild it finished).
     Commands,
-    /// Solver steps.
+    /// Steps asked for (headless: and waited on).
     Step,
 }
 
@@ -138,25 +164,24 @@ impl Plugin for MpsPlugin {
     fn build(&self, app: &mut App) {
         app.init_resource::<SimClock>()
             .init_resource::<SimStatus>()
-            .init_resource::<FrameSpent>()
             .add_message::<SimCommand>()
             .add_message::<SceneRebuilt>()
-            .add_systems(First, reset_frame_budget)
             .configure_sets(Update, (SimSet::Commands, SimSet::Step).chain())
-            .add_systems(Update, apply_commands.in_set(SimSet::Commands));
+            .add_systems(
+                Update,
+                (apply_commands, take_frame)
+                    .chain()
+                    .in_set(SimSet::Commands),
+            );
         match self.pacing {
             Pacing::RealTime => {
-                app.add_systems(FixedUpdate, step_real_time);
+                app.add_systems(FixedUpdate, pace_real_time);
             }
             Pacing::Unpaced => {
-                app.add_systems(Update, step_unpaced.in_set(SimSet::Step));
+                app.add_systems(Update, pace_unpaced.in_set(SimSet::Step));
             }
         }
     }
-}
-
-fn reset_frame_budget(mut spent: ResMut<FrameSpent>) {
-    spent.0 = Duration::ZERO;
 }
 
 /// Simulated time a drop runs past the keel's impact at least, s.
@@ -207,28 +232,22 @@ pub fn case_with_drop(
 
 fn apply_commands(
     mut commands: MessageReader<SimCommand>,
-    mut rebuilt: MessageWriter<SceneRebuilt>,
-    mut run: ResMut<SimRun>,
+    run: Res<SimRun>,
     mut status: ResMut<SimStatus>,
-    mut clock: ResMut<SimClock>,
 ) {
     for command in commands.read() {
-        let source = run.0.source().to_string();
+        let source = run.source().to_string();
         let result = match command {
-            SimCommand::Reset => Ok((run.0.case().clone(), source)),
+            SimCommand::Reset => Ok((run.case().clone(), source)),
             SimCommand::Drop(drop) => {
-                case_with_drop(run.0.case(), drop, &source).map(|c| (c, source))
+                case_with_drop(run.case(), drop, &source).map(|c| (c, source))
             }
             SimCommand::Load { case, source } => Ok(((**case).clone(), source.clone())),
         };
-        match result.and_then(|(case, source)| Run::new(case, &source).map_err(|e| e.to_string())) {
-            Ok(new_run) => {
-                run.0 = new_run;
-                *status = SimStatus::default();
-                if matches!(command, SimCommand::Drop(_)) {
-                    clock.paused = false;
-                }
-                rebuilt.write(SceneRebuilt);
+        match result {
+            // Built on the solver thread; `take_frame` sees it done.
+            Ok((case, source)) => {
+                run.rebuild(case, source, matches!(command, SimCommand::Drop(_)));
             }
             // The running scene stays as it was: nothing computed is lost.
             Err(message) => status.error = Some(message),
@@ -236,84 +255,93 @@ fn apply_commands(
     }
 }
 
-/// One step through the run, recording the outcome in the status.
-fn do_step(run: &mut Run, status: &mut SimStatus) -> bool {
-    match run.step() {
-        Ok(stats) => {
-            status.last = Some(stats);
-            status.window_steps += 1;
-            if run.finished() {
-                status.finished = true;
-            }
-            true
-        }
-        Err(e) => {
-            status.error = Some(e.to_string());
-            status.failed = true;
-            false
-        }
-    }
-}
-
-fn update_rates(run: &Run, status: &mut SimStatus) {
-    let now = Instant::now();
-    let start = *status.window_start.get_or_insert(now);
-    let elapsed = now.duration_since(start).as_secs_f64();
-    if elapsed >= 1.0 {
-        status.steps_per_second = status.window_steps as f64 / elapsed;
-        status.real_time_factor = (run.sim().time() - status.window_sim_start) / elapsed;
-        status.window_start = Some(now);
-        status.window_steps = 0;
-        status.window_sim_start = run.sim().time();
-    } else if status.window_steps == 0 && elapsed == 0.0 {
-        status.window_sim_start = run.sim().time();
-    }
-}
-
-fn step_real_time(
-    time: Res<Time<Fixed>>,
+/// Takes the solver thread's latest frame into the status; on a rebuild,
+/// a fresh status and [`SceneRebuilt`].
+fn take_frame(
     mut run: ResMut<SimRun>,
     mut status: ResMut<SimStatus>,
     mut clock: ResMut<SimClock>,
-    mut spent: ResMut<FrameSpent>,
+    mut rebuilt: MessageWriter<SceneRebuilt>,
 ) {
-    update_rates(&run.0, &mut status);
+    let refresh = run.refresh();
+    if refresh.rebuilt {
+        *status = SimStatus::default();
+        if refresh.unpause {
+            clock.paused = false;
+        }
+        rebuilt.write(SceneRebuilt);
+    }
+    if let Some(e) = refresh.errors.into_iter().last() {
+        status.error = Some(e);
+    }
+    if let Some(e) = run.failed() {
+        if !status.failed {
+            status.error = Some(e.to_string());
+        }
+        status.failed = true;
+    }
+    let frame = run.frame();
+    status.last = frame.last;
+    status.finished = frame.finished;
+    update_rates(frame, &mut status);
+}
+
+fn update_rates(frame: &worker::Frame, status: &mut SimStatus) {
+    let now = Instant::now();
+    let Some(start) = status.window_start else {
+        status.window_start = Some(now);
+        status.window_steps = frame.steps;
+        status.window_sim_start = frame.time;
+        return;
+    };
+    let elapsed = now.duration_since(start).as_secs_f64();
+    if elapsed >= 1.0 {
+        status.steps_per_second = frame.steps.saturating_sub(status.window_steps) as f64 / elapsed;
+        status.real_time_factor = (frame.time - status.window_sim_start) / elapsed;
+        status.window_start = Some(now);
+        status.window_steps = frame.steps;
+        status.window_sim_start = frame.time;
+    }
+}
+
+/// Single step, pause, and `speed × Δt_fixed` more simulated seconds per
+/// tick; returns at once, whatever the solver is doing.
+fn pace_real_time(
+    time: Res<Time<Fixed>>,
+    run: Res<SimRun>,
+    mut status: ResMut<SimStatus>,
+    mut clock: ResMut<SimClock>,
+) {
     if status.failed {
         return;
     }
     if clock.step_once {
         clock.step_once = false;
-        let started = Instant::now();
-        do_step(&mut run.0, &mut status);
-        spent.0 += started.elapsed();
-        return;
+        run.single_step();
     }
     if clock.paused || status.finished {
+        run.hold();
+        status.behind = false;
         return;
     }
-    let target = run.0.sim().time() + clock.speed * time.delta_secs_f64();
-    let mut behind = false;
-    while run.0.sim().time() < target && !status.finished {
-        if spent.0 >= clock.frame_budget {
-            behind = true;
-            break;
-        }
-        let started = Instant::now();
-        let ok = do_step(&mut run.0, &mut status);
-        spent.0 += started.elapsed();
-        if !ok {
-            break;
-        }
-    }
-    status.behind = behind;
+    let lag = clock.speed * clock.max_lag.as_secs_f64();
+    status.behind = run.advance(clock.speed * time.delta_secs_f64(), lag);
 }
 
-fn step_unpaced(mut run: ResMut<SimRun>, mut status: ResMut<SimStatus>, clock: Res<SimClock>) {
-    update_rates(&run.0, &mut status);
-    let started = Instant::now();
-    while !status.failed && !status.finished && started.elapsed() < clock.frame_budget {
-        if !do_step(&mut run.0, &mut status) {
-            break;
-        }
+/// Steps without end (unless paused), waiting for the next one: the
+/// headless runner has nothing to draw in between.
+fn pace_unpaced(run: Res<SimRun>, mut clock: ResMut<SimClock>, status: Res<SimStatus>) {
+    if status.failed || status.finished {
+        return;
     }
+    if clock.step_once {
+        clock.step_once = false;
+        run.single_step();
+    }
+    if clock.paused {
+        run.hold();
+    } else {
+        run.run_unpaced();
+    }
+    run.wait_for_progress(Duration::from_millis(100));
 }

@@ -1,6 +1,7 @@
 //! Particle drawing: every particle of the scene in one dynamic [`Mesh`]
-//! (a small hexagon per particle, vertex colours), rewritten each frame from
-//! the solver's arrays, so the whole scene is one draw call. Also the view:
+//! (a small hexagon per particle, vertex colours), rewritten from the latest
+//! [`Frame`] the solver thread published (when a new one came or the colours
+//! changed), so the whole scene is one draw call. Also the view:
 //! fit to the tank, zoom with the wheel, pan by dragging.
 //!
 //! Thin glue: colours and geometry only, no physics.
@@ -13,8 +14,9 @@ use bevy::prelude::*;
 use bevy::window::{PrimaryWindow, WindowResized};
 use bevy_egui::input::EguiWantsInput;
 
+use super::worker::Frame;
 use super::{SceneRebuilt, SimRun};
-use crate::mps::{ParticleKind, PressureCondition, Simulation};
+use crate::mps::{ParticleKind, PressureCondition};
 
 /// What the fluid particles are coloured by.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
@@ -60,13 +62,13 @@ impl ColourField {
     }
 
     /// The value of particle `i`.
-    fn value(self, sim: &Simulation, i: usize) -> f64 {
-        let p = sim.particles();
+    fn value(self, frame: &Frame, i: usize) -> f64 {
+        let p = &frame.particles;
         match self {
             ColourField::Pressure => p.pressure[i],
             ColourField::Speed => p.velocity[i].length(),
             ColourField::NumberDensity => {
-                let n0 = sim.constants().number_density.n0;
+                let n0 = frame.n0;
                 if n0 > 0.0 {
                     p.number_density[i] / n0
                 } else {
@@ -289,15 +291,15 @@ fn request_fit(
 }
 
 /// Bounds of everything in the scene (tank walls and wedge), m.
-fn scene_bounds(sim: &Simulation) -> (Vec2, Vec2) {
+fn scene_bounds(frame: &Frame) -> (Vec2, Vec2) {
     let mut lo = Vec2::splat(f32::INFINITY);
     let mut hi = Vec2::splat(f32::NEG_INFINITY);
-    for p in &sim.particles().position {
+    for p in &frame.particles.position {
         let p = p.as_vec2();
         lo = lo.min(p);
         hi = hi.max(p);
     }
-    if let Some(body) = sim.body() {
+    if let Some(body) = &frame.body {
         for c in &body.shape.outline {
             let p = (body.keel + *c).as_vec2();
             lo = lo.min(p);
@@ -324,7 +326,7 @@ fn fit_view(
     }
     view.fit_requested = false;
     let (mut transform, mut projection) = camera.into_inner();
-    let (lo, hi) = scene_bounds(run.0.sim());
+    let (lo, hi) = scene_bounds(run.frame());
     let size = (hi - lo).max(Vec2::splat(1e-3));
     let centre = 0.5 * (lo + hi);
     let area_w = (window.width() - view.panel_width).max(100.0);
@@ -442,8 +444,8 @@ pub struct ParticleVertices {
 }
 
 /// Builds every particle's hexagon (and the wedge outline) for `settings`.
-pub fn particle_vertices(sim: &Simulation, settings: &ColourSettings) -> ParticleVertices {
-    let p = sim.particles();
+pub fn particle_vertices(frame: &Frame, settings: &ColourSettings) -> ParticleVertices {
+    let p = &frame.particles;
     let n = p.len();
     let field = settings.field;
     // Colour range from the fluid values.
@@ -452,7 +454,7 @@ pub fn particle_vertices(sim: &Simulation, settings: &ColourSettings) -> Particl
     } else if settings.auto_range {
         let mut values: Vec<f64> = (0..n)
             .filter(|&i| p.kind[i] == ParticleKind::Fluid)
-            .map(|i| field.value(sim, i))
+            .map(|i| field.value(frame, i))
             .collect();
         robust_range(&mut values)
     } else if settings.fixed_max > settings.fixed_min {
@@ -463,9 +465,10 @@ pub fn particle_vertices(sim: &Simulation, settings: &ColourSettings) -> Particl
     let span = range.1 - range.0;
 
     // Circumradius 0.6 l0: neighbours on the lattice overlap a little, no gaps.
-    let radius = 0.6 * sim.l0() as f32;
-    let outline: Vec<Vec2> = sim
-        .body()
+    let radius = 0.6 * frame.l0 as f32;
+    let outline: Vec<Vec2> = frame
+        .body
+        .as_ref()
         .map(|b| {
             b.shape
                 .outline
@@ -481,13 +484,13 @@ pub fn particle_vertices(sim: &Simulation, settings: &ColourSettings) -> Particl
         let colour = if kind == ParticleKind::Fluid {
             let t = match field {
                 ColourField::FreeSurface => {
-                    if field.value(sim, i) > 0.5 {
+                    if field.value(frame, i) > 0.5 {
                         1.0
                     } else {
                         0.25
                     }
                 }
-                _ => (field.value(sim, i) - range.0) / span,
+                _ => (field.value(frame, i) - range.0) / span,
             };
             viridis(t)
         } else {
@@ -511,7 +514,7 @@ pub fn particle_vertices(sim: &Simulation, settings: &ColourSettings) -> Particl
             &mut colours,
             a,
             b,
-            0.35 * sim.l0() as f32,
+            0.35 * frame.l0 as f32,
             line_colour,
         );
     }
@@ -548,8 +551,23 @@ fn update_particle_mesh(
     mut view: ResMut<SceneView>,
     mut particle_mesh: ResMut<ParticleMesh>,
     mut meshes: ResMut<Assets<Mesh>>,
+    mut drawn: Local<Option<(u64, u64, ColourField, bool, f64, f64)>>,
 ) {
-    let v = particle_vertices(run.0.sim(), &settings);
+    // Paused, or between two steps: the mesh already shows this frame.
+    let frame = run.frame();
+    let key = (
+        frame.generation,
+        frame.serial,
+        settings.field,
+        settings.auto_range,
+        settings.fixed_min,
+        settings.fixed_max,
+    );
+    if *drawn == Some(key) {
+        return;
+    }
+    *drawn = Some(key);
+    let v = particle_vertices(frame, &settings);
     settings.shown_range = v.range;
     view.drawn_particles = v.particles;
     let needs_indices = particle_mesh.indexed_particles != v.particles
@@ -588,9 +606,10 @@ mod tests {
         )
         .expect("valid");
         let run = crate::run::Run::new(case, "default").expect("builds");
+        let frame = Frame::of(&run);
         let sim = run.sim();
         let n = sim.particles().len();
-        let v = particle_vertices(sim, &ColourSettings::default());
+        let v = particle_vertices(&frame, &ColourSettings::default());
         assert_eq!(v.particles, n);
         // The hull's five corners: keel, chines, deck corners.
         assert_eq!(v.outline_segments, 5);
@@ -611,7 +630,7 @@ mod tests {
             fixed_max: 20.0,
             ..ColourSettings::default()
         };
-        assert_eq!(particle_vertices(sim, &fixed).range, (10.0, 20.0));
+        assert_eq!(particle_vertices(&frame, &fixed).range, (10.0, 20.0));
     }
 
     #[test]

@@ -3,9 +3,13 @@
 //! colour bar over the scene.
 //!
 //! Thin glue: every change goes to the simulation through [`SimCommand`],
-//! [`SimClock`] or `Simulation::set_live_settings`.
+//! [`SimClock`] or a job the solver thread runs between two steps
+//! (`Simulation::set_live_settings`, VTK on and off); what it shows comes
+//! from the latest published frame and the mirrored probe history.
 
 use std::path::{Path, PathBuf};
+use std::sync::Mutex;
+use std::sync::mpsc::{Receiver, TryRecvError};
 
 use bevy::prelude::*;
 use bevy_egui::input::EguiWantsInput;
@@ -13,6 +17,7 @@ use bevy_egui::{EguiContexts, EguiPrimaryContextPass, egui};
 use egui_plot::{Legend, Line, Plot, PlotPoints};
 
 use super::render::{COLOUR_BAR_HEIGHT, ColourField, ColourSettings, SceneView, viridis};
+use super::worker::RunHandle;
 use super::{DropRequest, SceneRebuilt, SimClock, SimCommand, SimRun, SimStatus};
 use crate::case::{CaseFile, MotionType};
 use crate::mps::{LaplacianModel, LiveSettings, PressureSource, SurfaceDetection};
@@ -24,8 +29,12 @@ const PLOT_POINTS: usize = 2000;
 
 pub use crate::case::ACCURACY_PRESETS as PRESETS;
 
+/// The solver thread's answer to a VTK start: a message to show, or the
+/// error that stopped the snapshots.
+type VtkReply = Result<Option<String>, String>;
+
 /// What the panel edits, between frames.
-#[derive(Resource, Clone, Debug)]
+#[derive(Resource, Debug)]
 pub struct PanelState {
     /// The wedge to drop next.
     pub drop: DropRequest,
@@ -55,11 +64,14 @@ pub struct PanelState {
     /// Re-apply the live settings after the next rebuild (reset and drop
     /// keep them; a loaded case brings its own).
     keep_live: bool,
+    /// The solver thread's answer to the last VTK start: a message to
+    /// show, or the error that stopped it.
+    vtk_reply: Option<Mutex<Receiver<VtkReply>>>,
 }
 
 impl PanelState {
     /// The panel's values for a run.
-    pub fn from_run(run: &Run) -> Self {
+    pub fn from_run(run: &RunHandle) -> Self {
         let mut state = Self {
             drop: DropRequest {
                 deadrise_deg: 45.0,
@@ -69,7 +81,7 @@ impl PanelState {
                 motion: MotionType::FreeFall,
                 velocity: 1.0,
             },
-            live: run.sim().live_settings(),
+            live: run.frame().live,
             l0: 0.0,
             radius_number_density: 0.0,
             radius_laplacian: 0.0,
@@ -81,13 +93,14 @@ impl PanelState {
             vtk_dir: None,
             message: None,
             keep_live: false,
+            vtk_reply: None,
         };
         state.sync(run, true);
         state
     }
 
     /// Takes the case's values (and the simulation's live ones if `live`).
-    fn sync(&mut self, run: &Run, live: bool) {
+    fn sync(&mut self, run: &RunHandle, live: bool) {
         let case = run.case();
         if let Some(w) = &case.wedge {
             self.drop = DropRequest {
@@ -100,7 +113,7 @@ impl PanelState {
             };
         }
         if live {
-            self.live = run.sim().live_settings();
+            self.live = run.frame().live;
         }
         self.l0 = case.solver.l0;
         self.radius_number_density = case.solver.radius_number_density;
@@ -111,7 +124,7 @@ impl PanelState {
     }
 
     /// The running case with the live settings folded in (what "Save case" writes).
-    fn case_with_live(&self, run: &Run) -> CaseFile {
+    fn case_with_live(&self, run: &RunHandle) -> CaseFile {
         let mut case = run.case().clone();
         case.solver.courant = self.live.courant;
         case.solver.ppe_tolerance = self.live.ppe_tolerance;
@@ -159,12 +172,13 @@ fn init_panel(mut commands: Commands, run: Res<SimRun>) {
 
 fn after_rebuild(
     mut rebuilt: MessageReader<SceneRebuilt>,
-    mut run: ResMut<SimRun>,
+    run: Res<SimRun>,
     state: Option<ResMut<PanelState>>,
 ) {
     let Some(mut state) = state else {
         return;
     };
+    poll_vtk_reply(&mut state);
     if rebuilt.read().count() == 0 {
         // The panel's command (sent after last frame's Update) was read in
         // this Update and refused: a later rebuild must not inherit the flag.
@@ -172,23 +186,47 @@ fn after_rebuild(
         return;
     }
     let keep = std::mem::take(&mut state.keep_live);
+    // The new run does not step before these jobs are done (the solver
+    // thread waits for a request made after the rebuild was seen).
     if keep {
-        run.0.sim_mut().set_live_settings(state.live);
+        let live = state.live;
+        run.apply(move |run| run.sim_mut().set_live_settings(live));
     }
     state.sync(&run.0, !keep);
     if state.vtk_enabled
         && let Some(dir) = state.vtk_dir.clone()
-        && let Err(e) = run.0.append_vtk_to(&dir, state.vtk_interval)
     {
-        state.vtk_enabled = false;
-        state.message = Some((format!("VTK snapshots stopped: {e}"), true));
+        let interval = state.vtk_interval;
+        state.vtk_reply = Some(Mutex::new(run.apply_with_reply(move |run| {
+            run.append_vtk_to(&dir, interval)
+                .map(|()| None)
+                .map_err(|e| format!("VTK snapshots stopped: {e}"))
+        })));
     }
+}
+
+/// Takes the solver thread's answer to a VTK start, if it came.
+fn poll_vtk_reply(state: &mut PanelState) {
+    let Some(reply) = &mut state.vtk_reply else {
+        return;
+    };
+    let reply = reply.get_mut().unwrap_or_else(|e| e.into_inner());
+    match reply.try_recv() {
+        Err(TryRecvError::Empty) => return,
+        Ok(Ok(Some(message))) => state.message = Some((message, false)),
+        Ok(Ok(None)) | Err(TryRecvError::Disconnected) => {}
+        Ok(Err(e)) => {
+            state.vtk_enabled = false;
+            state.message = Some((e, true));
+        }
+    }
+    state.vtk_reply = None;
 }
 
 /// Everything the panel system touches, bundled.
 #[derive(bevy::ecs::system::SystemParam)]
 struct PanelParams<'w> {
-    run: ResMut<'w, SimRun>,
+    run: Res<'w, SimRun>,
     clock: ResMut<'w, SimClock>,
     status: Res<'w, SimStatus>,
     colours: ResMut<'w, ColourSettings>,
@@ -417,7 +455,9 @@ fn solver_section(ui: &mut egui::Ui, p: &mut PanelParams, state: &mut PanelState
                 )
                 .changed();
             if changed {
-                p.run.0.sim_mut().set_live_settings(*live);
+                let live = *live;
+                p.run
+                    .apply(move |run| run.sim_mut().set_live_settings(live));
             }
             ui.label("Applied at once.");
             ui.separator();
@@ -531,18 +571,18 @@ fn view_section(ui: &mut egui::Ui, p: &mut PanelParams) {
 
 fn status_section(ui: &mut egui::Ui, p: &PanelParams, state: &PanelState) {
     ui.separator();
-    let sim = p.run.0.sim();
+    let frame = p.run.frame();
     let s = &*p.status;
     ui.label(format!(
         "t = {:.4} s   steps {}   particles {}",
-        sim.time(),
-        sim.steps(),
-        sim.particles().len()
+        frame.time,
+        frame.steps,
+        frame.particles.len()
     ));
-    if sim.removed_fluid() > 0 {
+    if frame.removed_fluid > 0 {
         ui.label(format!(
             "{} fluid particles left the tank (removed)",
-            sim.removed_fluid()
+            frame.removed_fluid
         ));
     }
     let rtf = format!(
@@ -565,7 +605,7 @@ fn status_section(ui: &mut egui::Ui, p: &PanelParams, state: &PanelState) {
             last.ppe.iterations, last.ppe.relative_residual, last.dt
         ));
     }
-    let retries = p.run.0.retry_summary();
+    let retries = &frame.retries;
     if retries.total > 0 {
         ui.colored_label(
             egui::Color32::from_rgb(230, 170, 40),
@@ -575,7 +615,7 @@ fn status_section(ui: &mut egui::Ui, p: &PanelParams, state: &PanelState) {
             ),
         );
     }
-    let unconverged = p.run.0.ppe_summary().unconverged_steps;
+    let unconverged = frame.ppe.unconverged_steps;
     if unconverged > 0 {
         ui.colored_label(
             egui::Color32::from_rgb(230, 170, 40),
@@ -605,7 +645,7 @@ fn status_section(ui: &mut egui::Ui, p: &PanelParams, state: &PanelState) {
 }
 
 /// Up to [`PLOT_POINTS`] `(t, column)` points of the history.
-fn series(run: &Run, column: usize) -> Vec<[f64; 2]> {
+fn series(run: &RunHandle, column: usize) -> Vec<[f64; 2]> {
     let rows = &run.history().rows;
     let stride = rows.len().div_ceil(PLOT_POINTS).max(1);
     let last_skipped = !rows.is_empty() && !(rows.len() - 1).is_multiple_of(stride);
@@ -618,7 +658,7 @@ fn series(run: &Run, column: usize) -> Vec<[f64; 2]> {
 
 /// The column's centred moving mean over the case's noise window, at the
 /// points [`series`] draws (smoothed over every row, then thinned).
-fn smoothed_series(run: &Run, column: usize) -> Vec<[f64; 2]> {
+fn smoothed_series(run: &RunHandle, column: usize) -> Vec<[f64; 2]> {
     let rows = &run.history().rows;
     let times: Vec<f64> = rows.iter().map(|r| r[0]).collect();
     let values: Vec<f64> = rows
@@ -642,7 +682,13 @@ fn smoothed_series(run: &Run, column: usize) -> Vec<[f64; 2]> {
 }
 
 /// A raw signal drawn faint with its moving mean over it, in one colour.
-fn raw_and_smoothed(plot: &mut egui_plot::PlotUi, run: &Run, column: usize, name: &str, k: usize) {
+fn raw_and_smoothed(
+    plot: &mut egui_plot::PlotUi,
+    run: &RunHandle,
+    column: usize,
+    name: &str,
+    k: usize,
+) {
     const COLOURS: [egui::Color32; 6] = [
         egui::Color32::from_rgb(31, 119, 180),
         egui::Color32::from_rgb(255, 127, 14),
@@ -665,7 +711,7 @@ fn raw_and_smoothed(plot: &mut egui_plot::PlotUi, run: &Run, column: usize, name
     );
 }
 
-fn plots_section(ui: &mut egui::Ui, run: &Run) {
+fn plots_section(ui: &mut egui::Ui, run: &RunHandle) {
     egui::CollapsingHeader::new("Plots")
         .default_open(true)
         .show(ui, |ui| {
@@ -739,7 +785,7 @@ fn files_section(ui: &mut egui::Ui, p: &mut PanelParams, state: &mut PanelState)
                 })
                 .inner;
             if interval_set && was && state.vtk_enabled {
-                start_vtk(&mut p.run.0, state);
+                start_vtk(&p.run.0, state);
             }
             ui.horizontal(|ui| {
                 let folder = state
@@ -751,7 +797,7 @@ fn files_section(ui: &mut egui::Ui, p: &mut PanelParams, state: &mut PanelState)
                 {
                     state.vtk_dir = Some(dir);
                     if state.vtk_enabled {
-                        start_vtk(&mut p.run.0, state);
+                        start_vtk(&p.run.0, state);
                     }
                 }
                 ui.label(folder);
@@ -760,14 +806,15 @@ fn files_section(ui: &mut egui::Ui, p: &mut PanelParams, state: &mut PanelState)
                 if state.vtk_dir.is_none() {
                     state.vtk_dir = dialog(state, || rfd::FileDialog::new().pick_folder());
                 }
-                start_vtk(&mut p.run.0, state);
+                start_vtk(&p.run.0, state);
             } else if !state.vtk_enabled && was {
-                p.run.0.stop_vtk();
+                p.run.apply(Run::stop_vtk);
             }
-            if let Some(dir) = p.run.0.vtk_dir() {
+            let frame = p.run.frame();
+            if let Some(dir) = &frame.vtk_dir {
                 ui.label(format!(
                     "{} files written to {} (numbered from 0 after each rebuild)",
-                    p.run.0.vtk_files(),
+                    frame.vtk_files,
                     dir.display()
                 ));
             }
@@ -790,22 +837,22 @@ fn dialog<T>(state: &mut PanelState, show: impl FnOnce() -> Option<T>) -> Option
     chosen
 }
 
-fn start_vtk(run: &mut Run, state: &mut PanelState) {
+fn start_vtk(run: &RunHandle, state: &mut PanelState) {
     let Some(dir) = state.vtk_dir.clone() else {
         state.vtk_enabled = false;
         state.message = Some(("VTK snapshots need a folder".into(), true));
         return;
     };
-    match run.append_vtk_to(&dir, state.vtk_interval) {
-        Ok(()) => state.message = Some((format!("VTK snapshots to {}", dir.display()), false)),
-        Err(e) => {
-            state.vtk_enabled = false;
-            state.message = Some((e.to_string(), true));
-        }
-    }
+    let interval = state.vtk_interval;
+    // Started between two steps; the answer is polled each frame.
+    state.vtk_reply = Some(Mutex::new(run.apply_with_reply(move |run| {
+        run.append_vtk_to(&dir, interval)
+            .map(|()| Some(format!("VTK snapshots to {}", dir.display())))
+            .map_err(|e| e.to_string())
+    })));
 }
 
-fn export_probes(run: &Run, state: &mut PanelState) {
+fn export_probes(run: &RunHandle, state: &mut PanelState) {
     let Some(path) = dialog(state, || {
         rfd::FileDialog::new()
             .add_filter("CSV", &["csv"])
@@ -853,7 +900,7 @@ fn write_text(path: &Path, text: &str) -> Result<(), String> {
     std::fs::write(path, text).map_err(|e| format!("cannot write {}: {e}", path.display()))
 }
 
-fn save_case(run: &Run, state: &mut PanelState) {
+fn save_case(run: &RunHandle, state: &mut PanelState) {
     let name = format!("{}.toml", run.case().case.name);
     let Some(path) = dialog(state, || {
         rfd::FileDialog::new()

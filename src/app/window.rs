@@ -68,7 +68,7 @@ pub fn run_window(case: CaseFile, source: &str, options: WindowOptions) -> anyho
         ..default()
     }))
     .add_plugins(EguiPlugin::default())
-    .insert_resource(SimRun(run))
+    .insert_resource(SimRun::new(run))
     .add_plugins(MpsPlugin {
         pacing: Pacing::RealTime,
     })
@@ -125,7 +125,7 @@ fn screenshot_when_due(
         }
         return;
     }
-    let due = run.0.sim().time() >= plan.at || status.failed || status.finished;
+    let due = run.frame().time >= plan.at || status.failed || status.finished;
     if !due || plan.requested || view.panel_width <= 0.0 {
         return;
     }
@@ -144,7 +144,7 @@ fn screenshot_when_due(
     }
     info!(
         "screenshot at t = {:.4} s to {}",
-        run.0.sim().time(),
+        run.frame().time,
         plan.path.display()
     );
     commands
@@ -170,7 +170,7 @@ fn log_stats(
     if elapsed < 1.0 {
         return;
     }
-    let sim = run.0.sim();
+    let frame = run.frame();
     // Every 2D mesh entity is one draw call in the 2D pass (egui aside).
     let mesh_entities = meshes.iter().count();
     let vertices: usize = meshes
@@ -184,7 +184,7 @@ fn log_stats(
         status.steps_per_second,
         status.real_time_factor,
         if status.behind { " (behind)" } else { "" },
-        sim.time(),
+        frame.time,
         view.drawn_particles,
         mesh_entities,
         vertices,

@@ -1,0 +1,544 @@
+//! The solver's own thread: it owns the [`Run`], steps it when the plugin's
+//! pacing asks, runs queued jobs between two steps, and after every step
+//! publishes a [`Frame`] (what drawing and the panel need) and the new probe
+//! rows. The frame side ([`RunHandle`]) never waits on a step: it swaps in
+//! the latest frame under a lock held for a pointer swap.
+//!
+//! No Bevy here; the plugin wraps a [`RunHandle`] in its `SimRun` resource.
+
+use std::collections::VecDeque;
+use std::path::PathBuf;
+use std::sync::mpsc::{self, Receiver};
+use std::sync::{Arc, Condvar, Mutex, MutexGuard};
+use std::thread::JoinHandle;
+use std::time::{Duration, Instant};
+
+use crate::case::CaseFile;
+use crate::mps::{LiveSettings, Particles, RigidBody, StepStats};
+use crate::run::{PpeSummary, ProbeHistory, RetrySummary, Run};
+
+/// The run's state after a step, as drawn: a copy, so the frame never
+/// touches the solver's arrays.
+#[derive(Clone, Debug)]
+pub struct Frame {
+    /// Counts every publication (steps, rebuilds, failures).
+    pub serial: u64,
+    /// Which run (0 for the first, +1 per rebuild).
+    pub generation: u64,
+    /// Simulated time, s.
+    pub time: f64,
+    /// Steps done.
+    pub steps: u64,
+    /// Every particle.
+    pub particles: Particles,
+    /// The wedge, if any.
+    pub body: Option<RigidBody>,
+    /// Particle spacing, m.
+    pub l0: f64,
+    /// Number density of the full lattice, n0.
+    pub n0: f64,
+    /// The last step's statistics.
+    pub last: Option<StepStats>,
+    /// The live settings in force.
+    pub live: LiveSettings,
+    /// Fluid particles removed for leaving the tank.
+    pub removed_fluid: usize,
+    /// Steps redone with a smaller Δt.
+    pub retries: RetrySummary,
+    /// Pressure-solve statistics.
+    pub ppe: PpeSummary,
+    /// Folder VTK snapshots go to.
+    pub vtk_dir: Option<PathBuf>,
+    /// VTK files written.
+    pub vtk_files: usize,
+    /// Wall time spent stepping.
+    pub stepping_time: Duration,
+    /// Solver threads.
+    pub threads: usize,
+    /// The case's end time is reached.
+    pub finished: bool,
+}
+
+impl Frame {
+    /// The state of `run` now.
+    pub fn of(run: &Run) -> Frame {
+        let sim = run.sim();
+        Frame {
+            serial: 0,
+            generation: 0,
+            time: sim.time(),
+            steps: sim.steps(),
+            particles: sim.particles().clone(),
+            body: sim.body().cloned(),
+            l0: sim.l0(),
+            n0: sim.constants().number_density.n0,
+            last: run.last_stats().copied(),
+            live: sim.live_settings(),
+            removed_fluid: sim.removed_fluid(),
+            retries: run.retry_summary().clone(),
+            ppe: run.ppe_summary().clone(),
+            vtk_dir: run.vtk_dir().map(PathBuf::from),
+            vtk_files: run.vtk_files(),
+            stepping_time: run.stepping_time(),
+            threads: sim.threads(),
+            finished: run.finished(),
+        }
+    }
+
+    /// Overwrites `self` with the state of `run`, reusing the particle arrays.
+    fn capture(&mut self, run: &Run, serial: u64, generation: u64) {
+        let sim = run.sim();
+        let (p, q) = (sim.particles(), &mut self.particles);
+        q.kind.clone_from(&p.kind);
+        q.position.clone_from(&p.position);
+        q.velocity.clone_from(&p.velocity);
+        q.pressure.clone_from(&p.pressure);
+        q.solved_pressure.clone_from(&p.solved_pressure);
+        q.number_density.clone_from(&p.number_density);
+        q.condition.clone_from(&p.condition);
+        self.body.clone_from(&sim.body().cloned());
+        self.serial = serial;
+        self.generation = generation;
+        self.time = sim.time();
+        self.steps = sim.steps();
+        self.l0 = sim.l0();
+        self.n0 = sim.constants().number_density.n0;
+        self.last = run.last_stats().copied();
+        self.live = sim.live_settings();
+        self.removed_fluid = sim.removed_fluid();
+        self.retries.clone_from(run.retry_summary());
+        self.ppe.clone_from(run.ppe_summary());
+        self.vtk_dir = run.vtk_dir().map(PathBuf::from);
+        self.vtk_files = run.vtk_files();
+        self.stepping_time = run.stepping_time();
+        self.threads = sim.threads();
+        self.finished = run.finished();
+    }
+}
+
+/// What changes only with a rebuild.
+#[derive(Debug)]
+pub struct RunInfo {
+    /// The case the run came from.
+    pub case: CaseFile,
+    /// Where it came from.
+    pub source: String,
+    /// Still-water level, m.
+    pub water_level: f64,
+    /// The probe history at the rebuild (columns and the t = 0 row).
+    history: ProbeHistory,
+}
+
+impl RunInfo {
+    fn of(run: &Run) -> RunInfo {
+        RunInfo {
+            case: run.case().clone(),
+            source: run.source().to_string(),
+            water_level: run.water_level(),
+            history: run.history().clone(),
+        }
+    }
+}
+
+type Job = Box<dyn FnOnce(&mut Run) + Send>;
+
+enum Task {
+    /// Runs on the run between two steps.
+    Apply(Job),
+    /// Replaces the run with a new one of this case.
+    Rebuild {
+        case: Box<CaseFile>,
+        source: String,
+        unpause: bool,
+    },
+}
+
+/// State shared by the two sides, under one mutex held only briefly.
+struct Shared {
+    // Requests, frame side to worker.
+    tasks: VecDeque<Task>,
+    /// Step while the run's time is below this, s.
+    goal: Option<f64>,
+    /// Steps to do regardless of the goal.
+    single_steps: u32,
+    quit: bool,
+    // Publications, worker to frame side.
+    generation: u64,
+    serial: u64,
+    /// The run's simulated time after its last step, s.
+    time: f64,
+    frame: Box<Frame>,
+    fresh: bool,
+    info: Arc<RunInfo>,
+    rows: Vec<Vec<f64>>,
+    /// This run's step failure: it steps no more.
+    failed: Option<String>,
+    finished: bool,
+    /// Tasks that failed (a case that does not build), for the status.
+    errors: Vec<String>,
+    unpause: bool,
+    /// The worker thread has ended (only on a panic, or quit).
+    dead: bool,
+}
+
+impl Shared {
+    fn step_wanted(&self) -> bool {
+        self.failed.is_none()
+            && !self.finished
+            && (self.single_steps > 0 || self.goal.is_some_and(|g| self.time < g))
+    }
+}
+
+struct Sync {
+    state: Mutex<Shared>,
+    /// Wakes the worker (a task or steps asked for).
+    work: Condvar,
+    /// Wakes a frame-side waiter (something published).
+    progress: Condvar,
+}
+
+impl Sync {
+    fn lock(&self) -> MutexGuard<'_, Shared> {
+        // A panic elsewhere while holding the lock leaves plain data behind.
+        self.state.lock().unwrap_or_else(|e| e.into_inner())
+    }
+}
+
+/// What [`RunHandle::refresh`] found.
+#[derive(Debug, Default)]
+pub struct Refresh {
+    /// A new run replaced the old one (its frame and history are in).
+    pub rebuilt: bool,
+    /// The rebuild asked to unpause (a drop).
+    pub unpause: bool,
+    /// Tasks that failed since the last refresh.
+    pub errors: Vec<String>,
+}
+
+/// The frame side of the solver thread: the latest frame, the run's
+/// information, a mirror of the probe history, and the requests.
+pub struct RunHandle {
+    sync: Arc<Sync>,
+    thread: Option<JoinHandle<()>>,
+    frame: Box<Frame>,
+    info: Arc<RunInfo>,
+    history: ProbeHistory,
+    failed: Option<String>,
+    /// The generation and publication serial seen at the last refresh.
+    generation: u64,
+    seen_serial: u64,
+}
+
+impl RunHandle {
+    /// Starts the solver thread on `run`.
+    pub fn new(run: Run) -> RunHandle {
+        let frame = Box::new(Frame::of(&run));
+        let info = Arc::new(RunInfo::of(&run));
+        let shared = Shared {
+            tasks: VecDeque::new(),
+            goal: None,
+            single_steps: 0,
+            quit: false,
+            generation: 0,
+            serial: 0,
+            time: frame.time,
+            frame: frame.clone(),
+            fresh: false,
+            info: info.clone(),
+            rows: Vec::new(),
+            failed: None,
+            finished: frame.finished,
+            errors: Vec::new(),
+            unpause: false,
+            dead: false,
+        };
+        let sync = Arc::new(Sync {
+            state: Mutex::new(shared),
+            work: Condvar::new(),
+            progress: Condvar::new(),
+        });
+        let worker_sync = sync.clone();
+        let spare = frame.clone();
+        let thread = std::thread::Builder::new()
+            .name("mps-run".into())
+            .spawn(move || worker(run, spare, &worker_sync))
+            .expect("the solver thread starts");
+        RunHandle {
+            sync,
+            thread: Some(thread),
+            history: info.history.clone(),
+            frame,
+            info,
+            failed: None,
+            generation: 0,
+            seen_serial: 0,
+        }
+    }
+
+    /// Takes what the worker published since the last call: the latest
+    /// frame, new probe rows, a rebuild, failures. Never waits on a step.
+    pub fn refresh(&mut self) -> Refresh {
+        let mut out = Refresh::default();
+        let mut s = self.sync.lock();
+        if s.generation != self.generation {
+            self.generation = s.generation;
+            self.info = s.info.clone();
+            self.history = self.info.history.clone();
+            out.rebuilt = true;
+        }
+        out.unpause = std::mem::take(&mut s.unpause);
+        if s.fresh {
+            std::mem::swap(&mut s.frame, &mut self.frame);
+            s.fresh = false;
+        }
+        self.history.rows.append(&mut s.rows);
+        self.seen_serial = s.serial;
+        out.errors = std::mem::take(&mut s.errors);
+        self.failed.clone_from(&s.failed);
+        if s.dead && self.failed.is_none() {
+            self.failed = Some("the solver thread stopped".into());
+        }
+        out
+    }
+
+    /// The latest frame.
+    pub fn frame(&self) -> &Frame {
+        &self.frame
+    }
+    /// The case of the run drawn.
+    pub fn case(&self) -> &CaseFile {
+        &self.info.case
+    }
+    /// Where it came from.
+    pub fn source(&self) -> &str {
+        &self.info.source
+    }
+    /// Still-water level, m.
+    pub fn water_level(&self) -> f64 {
+        self.info.water_level
+    }
+    /// Probe rows up to the latest frame.
+    pub fn history(&self) -> &ProbeHistory {
+        &self.history
+    }
+    /// The step failure of the run drawn, if it failed.
+    pub fn failed(&self) -> Option<&str> {
+        self.failed.as_deref()
+    }
+
+    /// Requests on the run drawn; dropped if the worker has rebuilt since
+    /// (they were meant for the old run).
+    fn request(&self, f: impl FnOnce(&mut Shared)) {
+        let mut s = self.sync.lock();
+        if s.generation == self.generation {
+            f(&mut s);
+            self.sync.work.notify_one();
+        }
+    }
+
+    /// Asks for `simulated` more seconds, the backlog capped at `max_lag`
+    /// simulated seconds ahead of the run; true if the cap cut it (the
+    /// solver is behind).
+    pub fn advance(&self, simulated: f64, max_lag: f64) -> bool {
+        let mut behind = false;
+        self.request(|s| {
+            let goal = s.goal.unwrap_or(s.time).max(s.time) + simulated;
+            behind = goal - s.time > max_lag;
+            s.goal = Some(if behind { s.time + max_lag } else { goal });
+        });
+        behind
+    }
+
+    /// Steps on without a goal, as fast as the machine allows.
+    pub fn run_unpaced(&self) {
+        self.request(|s| s.goal = Some(f64::INFINITY));
+    }
+
+    /// No more steps after the one in progress.
+    pub fn hold(&self) {
+        let mut s = self.sync.lock();
+        s.goal = None;
+    }
+
+    /// One step, even when held.
+    pub fn single_step(&self) {
+        self.request(|s| s.single_steps += 1);
+    }
+
+    /// Rebuilds the run from `case` on the worker; the frame side sees it
+    /// at a later [`Self::refresh`] (`rebuilt`), and a failure in `errors`.
+    /// The new run does not step before a request made after that refresh.
+    pub fn rebuild(&self, case: CaseFile, source: String, unpause: bool) {
+        self.push(Task::Rebuild {
+            case: Box::new(case),
+            source,
+            unpause,
+        });
+    }
+
+    /// Runs `f` on the run between two steps (in order with the other jobs
+    /// and rebuilds), without waiting.
+    pub fn apply(&self, f: impl FnOnce(&mut Run) + Send + 'static) {
+        self.push(Task::Apply(Box::new(f)));
+    }
+
+    /// As [`Self::apply`], with `f`'s value sent back.
+    pub fn apply_with_reply<T: Send + 'static>(
+        &self,
+        f: impl FnOnce(&mut Run) -> T + Send + 'static,
+    ) -> Receiver<T> {
+        let (send, receive) = mpsc::channel();
+        self.apply(move |run| {
+            let _ = send.send(f(run));
+        });
+        receive
+    }
+
+    /// Runs `f` on the run between two steps and waits for its value
+    /// (at most one step): for tests and the end of a headless run, never
+    /// for a frame. `None` if the solver thread has ended.
+    pub fn query<T: Send + 'static>(
+        &self,
+        f: impl FnOnce(&mut Run) -> T + Send + 'static,
+    ) -> Option<T> {
+        let reply = self.apply_with_reply(f);
+        loop {
+            match reply.recv_timeout(Duration::from_millis(50)) {
+                Ok(v) => return Some(v),
+                Err(mpsc::RecvTimeoutError::Disconnected) => return None,
+                Err(mpsc::RecvTimeoutError::Timeout) if self.sync.lock().dead => return None,
+                Err(mpsc::RecvTimeoutError::Timeout) => {}
+            }
+        }
+    }
+
+    /// Waits until the worker publishes past the frame held, or has
+    /// nothing to do, or `timeout` passes. For callers with nothing to draw.
+    pub fn wait_for_progress(&self, timeout: Duration) {
+        let until = Instant::now() + timeout;
+        let mut s = self.sync.lock();
+        while s.serial == self.seen_serial && !s.dead && (s.step_wanted() || !s.tasks.is_empty()) {
+            let left = until.saturating_duration_since(Instant::now());
+            if left.is_zero() {
+                break;
+            }
+            s = self
+                .sync
+                .progress
+                .wait_timeout(s, left)
+                .unwrap_or_else(|e| e.into_inner())
+                .0;
+        }
+    }
+
+    fn push(&self, task: Task) {
+        let mut s = self.sync.lock();
+        s.tasks.push_back(task);
+        self.sync.work.notify_one();
+    }
+}
+
+impl Drop for RunHandle {
+    fn drop(&mut self) {
+        self.sync.lock().quit = true;
+        self.sync.work.notify_one();
+        if let Some(thread) = self.thread.take() {
+            // After the step in progress.
+            let _ = thread.join();
+        }
+    }
+}
+
+/// Marks the worker dead when it ends, a panic included.
+struct DeathNotice<'a>(&'a Sync);
+
+impl Drop for DeathNotice<'_> {
+    fn drop(&mut self) {
+        self.0.lock().dead = true;
+        self.0.progress.notify_all();
+    }
+}
+
+fn worker(mut run: Run, mut spare: Box<Frame>, sync: &Sync) {
+    let _notice = DeathNotice(sync);
+    let mut rows_sent = run.history().rows.len();
+    let mut generation = 0;
+    loop {
+        // Tasks first, then at most one step, then publish.
+        let mut s = sync.lock();
+        loop {
+            if s.quit {
+                return;
+            }
+            if let Some(task) = s.tasks.pop_front() {
+                drop(s);
+                match task {
+                    Task::Apply(job) => job(&mut run),
+                    Task::Rebuild {
+                        case,
+                        source,
+                        unpause,
+                    } => match Run::new(*case, &source) {
+                        Ok(new_run) => {
+                            run = new_run;
+                            generation += 1;
+                            rows_sent = run.history().rows.len();
+                            spare.capture(&run, 0, generation);
+                            let mut s = sync.lock();
+                            s.serial += 1;
+                            spare.serial = s.serial;
+                            std::mem::swap(&mut s.frame, &mut spare);
+                            s.fresh = true;
+                            s.info = Arc::new(RunInfo::of(&run));
+                            s.rows.clear();
+                            s.generation = generation;
+                            s.time = run.sim().time();
+                            s.finished = run.finished();
+                            s.failed = None;
+                            // Requests were for the old run.
+                            s.goal = None;
+                            s.single_steps = 0;
+                            s.unpause = unpause;
+                            sync.progress.notify_all();
+                        }
+                        // The running scene stays as it was.
+                        Err(e) => {
+                            let mut s = sync.lock();
+                            s.errors.push(e.to_string());
+                            s.serial += 1;
+                            sync.progress.notify_all();
+                        }
+                    },
+                }
+                s = sync.lock();
+                continue;
+            }
+            if s.step_wanted() {
+                s.single_steps = s.single_steps.saturating_sub(1);
+                break;
+            }
+            s = sync.work.wait(s).unwrap_or_else(|e| e.into_inner());
+        }
+        drop(s);
+
+        let result = run.step();
+        // Copy outside the lock; swap under it.
+        let mut s = sync.lock();
+        let serial = s.serial + 1;
+        drop(s);
+        spare.capture(&run, serial, generation);
+        let new_rows = &run.history().rows[rows_sent.min(run.history().rows.len())..];
+        s = sync.lock();
+        s.serial = serial;
+        std::mem::swap(&mut s.frame, &mut spare);
+        s.fresh = true;
+        s.rows.extend(new_rows.iter().cloned());
+        rows_sent = run.history().rows.len();
+        s.time = run.sim().time();
+        s.finished = run.finished();
+        if let Err(e) = result {
+            s.failed = Some(e.to_string());
+        }
+        sync.progress.notify_all();
+    }
+}
