@@ -2,7 +2,7 @@
 //! `MinimalPlugins`, a coarse 45° drop, then the panel's "Drop" with another
 //! wedge, and a refused out-of-range drop that leaves the scene alone.
 
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
 use bevy::prelude::*;
 use mps_lab::app::{
@@ -26,7 +26,7 @@ fn coarse_app() -> App {
     let run = Run::new(case, DEFAULT_CASE_NAME).expect("the coarse scene builds");
     let mut app = App::new();
     app.add_plugins(MinimalPlugins)
-        .insert_resource(SimRun(run))
+        .insert_resource(SimRun::new(run))
         .add_plugins(MpsPlugin {
             pacing: Pacing::Unpaced,
         })
@@ -48,6 +48,26 @@ fn drop_request(deadrise_deg: f64, drop_height: f64) -> DropRequest {
     }
 }
 
+/// Updates until `done` holds (the solver thread works beside the app).
+fn update_until(app: &mut App, what: &str, done: impl Fn(&App) -> bool) {
+    let started = Instant::now();
+    while !done(app) {
+        assert!(
+            started.elapsed() < Duration::from_secs(60),
+            "timed out waiting for {what}"
+        );
+        app.update();
+    }
+}
+
+/// The run itself, as the solver thread has it now (between two steps).
+fn inspect<T: Send + 'static>(app: &App, f: impl FnOnce(&Run) -> T + Send + 'static) -> T {
+    app.world()
+        .resource::<SimRun>()
+        .query(move |run| f(run))
+        .expect("the solver thread answers")
+}
+
 fn body_particles(run: &Run) -> usize {
     let p = run.sim().particles();
     p.count(ParticleKind::BodySurface) + p.count(ParticleKind::BodyInterior)
@@ -56,31 +76,38 @@ fn body_particles(run: &Run) -> usize {
 #[test]
 fn drop_rebuilds_the_scene_and_a_bad_drop_is_refused() {
     let mut app = coarse_app();
-    for _ in 0..3 {
-        app.update();
-    }
-    let (steps_before, count_before, body_before) = {
-        let run = &app.world().resource::<SimRun>().0;
+    update_until(&mut app, "steps", |app| {
+        app.world().resource::<SimRun>().frame().steps >= 3
+    });
+    let (steps_before, count_before, body_before) = inspect(&app, |run| {
         (
             run.sim().steps(),
             run.sim().particles().len(),
             body_particles(run),
         )
-    };
+    });
     assert!(steps_before > 0, "the simulation steps");
 
     // No stepping from here on, so the rebuilt scene is seen as built.
-    app.world_mut().resource_mut::<SimClock>().frame_budget = Duration::ZERO;
+    app.world_mut().resource_mut::<SimClock>().paused = true;
     app.world_mut()
         .write_message(SimCommand::Drop(drop_request(30.0, 0.1)));
-    app.update();
+    update_until(&mut app, "the rebuild", |app| {
+        app.world().resource::<Rebuilds>().0 > 0
+    });
 
     assert_eq!(app.world().resource::<Rebuilds>().0, 1, "one rebuild");
-    let run = &app.world().resource::<SimRun>().0;
+    assert!(
+        !app.world().resource::<SimClock>().paused,
+        "a drop releases the wedge"
+    );
+    // The frame published with the rebuild shows the scene as built.
+    let run = app.world().resource::<SimRun>();
+    let frame = run.frame();
     let wedge = run.case().wedge.as_ref().expect("the case has a wedge");
     assert_eq!(wedge.deadrise_deg, 30.0);
     assert_eq!(wedge.drop_height, 0.1);
-    let body = run.sim().body().expect("the scene has a wedge");
+    let body = frame.body.as_ref().expect("the scene has a wedge");
     assert!((body.wedge.deadrise - 30f64.to_radians()).abs() < 1e-12);
     assert!(
         (body.keel.y - (run.water_level() + 0.1)).abs() < 1e-9,
@@ -88,16 +115,20 @@ fn drop_rebuilds_the_scene_and_a_bad_drop_is_refused() {
         body.keel.y,
         run.water_level()
     );
-    assert_eq!(run.sim().steps(), 0, "a fresh scene");
-    assert_eq!(body_particles(run), body.shape.offsets.len());
+    assert_eq!(frame.steps, 0, "a fresh scene");
+    assert_eq!(frame.time, 0.0);
+    assert_eq!(run.history().rows.len(), 1, "the t = 0 row only");
+    let frame_body = frame.particles.kind.iter().filter(|k| k.is_body()).count();
+    assert_eq!(frame_body, body.shape.offsets.len());
     assert!(
-        body_particles(run) < body_before,
+        frame_body < body_before,
         "a flatter wedge of the same breadth has fewer particles"
     );
-    assert_ne!(run.sim().particles().len(), count_before);
-    let count_30 = run.sim().particles().len();
+    assert_ne!(frame.particles.len(), count_before);
+    let count_30 = frame.particles.len();
 
     // 95° is outside 5..85: refused, named, and the 30° scene stays.
+    app.world_mut().resource_mut::<SimClock>().paused = true;
     app.world_mut()
         .write_message(SimCommand::Drop(drop_request(95.0, 0.1)));
     app.update();
@@ -109,29 +140,35 @@ fn drop_rebuilds_the_scene_and_a_bad_drop_is_refused() {
         .clone()
         .expect("the refusal is reported");
     assert!(error.contains("wedge.deadrise_deg"), "{error}");
-    let run = &app.world().resource::<SimRun>().0;
-    assert_eq!(
-        run.case().wedge.as_ref().map(|w| w.deadrise_deg),
-        Some(30.0)
-    );
-    assert_eq!(run.sim().particles().len(), count_30);
+    let (deadrise, count) = inspect(&app, |run| {
+        (
+            run.case().wedge.as_ref().map(|w| w.deadrise_deg),
+            run.sim().particles().len(),
+        )
+    });
+    assert_eq!(deadrise, Some(30.0));
+    assert_eq!(count, count_30);
 }
 
 #[test]
 fn load_replaces_the_case() {
     let mut app = coarse_app();
     app.update();
-    let mut case = app.world().resource::<SimRun>().0.case().clone();
+    let mut case = app.world().resource::<SimRun>().case().clone();
     case.solver.l0 = 0.025;
     app.world_mut().write_message(SimCommand::Load {
         case: Box::new(case),
         source: "modified".into(),
     });
-    app.update();
-    let run = &app.world().resource::<SimRun>().0;
+    update_until(&mut app, "the rebuild", |app| {
+        app.world().resource::<Rebuilds>().0 > 0
+    });
+    let run = app.world().resource::<SimRun>();
     assert_eq!(run.case().solver.l0, 0.025);
     assert_eq!(run.source(), "modified");
     assert_eq!(app.world().resource::<Rebuilds>().0, 1);
+    let (l0, source) = inspect(&app, |run| (run.sim().l0(), run.source().to_string()));
+    assert_eq!((l0, source.as_str()), (0.025, "modified"));
 }
 
 /// "Save case…" writes `to_toml()`; "Open case…" must read it back unchanged.

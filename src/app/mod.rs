@@ -175,7 +175,8 @@ impl Plugin for MpsPlugin {
             );
         match self.pacing {
             Pacing::RealTime => {
-                app.add_systems(FixedUpdate, pace_real_time);
+                app.add_systems(Startup, solver_yields_to_frames)
+                    .add_systems(FixedUpdate, pace_real_time);
             }
             Pacing::Unpaced => {
                 app.add_systems(Update, pace_unpaced.in_set(SimSet::Step));
@@ -302,6 +303,16 @@ fn update_rates(frame: &worker::Frame, status: &mut SimStatus) {
         status.window_steps = frame.steps;
         status.window_sim_start = frame.time;
     }
+}
+
+/// Niceness of the solver's threads beside a window.
+const SOLVER_NICE: i32 = 10;
+
+/// Beside a window the solver's threads run at a lower priority: on a
+/// machine with few cores a frame gets the CPU it needs first, the solver
+/// everything left over (all of it while nothing is drawn).
+fn solver_yields_to_frames(run: Res<SimRun>) {
+    run.set_nice(SOLVER_NICE);
 }
 
 /// Single step, pause, and `speed × Δt_fixed` more simulated seconds per

@@ -179,6 +179,9 @@ struct Shared {
     unpause: bool,
     /// The worker thread has ended (only on a panic, or quit).
     dead: bool,
+    /// Niceness for the solver's threads (the window's), re-applied after
+    /// a rebuild starts a new thread pool.
+    nice: Option<i32>,
 }
 
 impl Shared {
@@ -251,6 +254,7 @@ impl RunHandle {
             errors: Vec::new(),
             unpause: false,
             dead: false,
+            nice: None,
         };
         let sync = Arc::new(Sync {
             state: Mutex::new(shared),
@@ -342,7 +346,9 @@ impl RunHandle {
     pub fn advance(&self, simulated: f64, max_lag: f64) -> bool {
         let mut behind = false;
         self.request(|s| {
-            let goal = s.goal.unwrap_or(s.time).max(s.time) + simulated;
+            // A step past the goal is paid back by the next ticks, so the
+            // speed holds below one step per tick too.
+            let goal = s.goal.unwrap_or(s.time) + simulated;
             behind = goal - s.time > max_lag;
             s.goal = Some(if behind { s.time + max_lag } else { goal });
         });
@@ -374,6 +380,14 @@ impl RunHandle {
             source,
             unpause,
         });
+    }
+
+    /// Runs the solver's threads (this one and its pool's) at the lower
+    /// scheduling priority `nice` (Linux; 0..19), so that a frame that needs
+    /// the CPU gets it first and the solver takes what is left.
+    pub fn set_nice(&self, nice: i32) {
+        self.sync.lock().nice = Some(nice);
+        self.apply(move |_| renice_solver_threads(nice));
     }
 
     /// Runs `f` on the run between two steps (in order with the other jobs
@@ -499,6 +513,9 @@ fn worker(mut run: Run, mut spare: Box<Frame>, sync: &Sync) {
                             s.goal = None;
                             s.single_steps = 0;
                             s.unpause = unpause;
+                            if let Some(nice) = s.nice {
+                                renice_solver_threads(nice);
+                            }
                             sync.progress.notify_all();
                         }
                         // The running scene stays as it was.
@@ -542,3 +559,28 @@ fn worker(mut run: Run, mut spare: Box<Frame>, sync: &Sync) {
         sync.progress.notify_all();
     }
 }
+
+/// Sets the niceness of every thread of this process named like the
+/// solver's (`mps-run`, `mps-solver-N`): on Linux a thread's own.
+#[cfg(target_os = "linux")]
+fn renice_solver_threads(nice: i32) {
+    let Ok(tasks) = std::fs::read_dir("/proc/self/task") else {
+        return;
+    };
+    for task in tasks.flatten() {
+        let comm = std::fs::read_to_string(task.path().join("comm")).unwrap_or_default();
+        if !(comm.starts_with("mps-solver") || comm.starts_with("mps-run")) {
+            continue;
+        }
+        if let Some(tid) = task.file_name().to_str().and_then(|t| t.parse().ok()) {
+            // SAFETY: a plain system call on a thread id of this process;
+            // a failure (a thread that just ended) only leaves its priority.
+            unsafe {
+                libc::setpriority(libc::PRIO_PROCESS, tid, nice);
+            }
+        }
+    }
+}
+
+#[cfg(not(target_os = "linux"))]
+fn renice_solver_threads(_nice: i32) {}
