@@ -545,18 +545,21 @@ fn triangle_indices(particles: usize, segments: usize) -> Vec<u32> {
     indices
 }
 
+/// What the particle mesh shows: the frame's serial (new after every step
+/// and rebuild) and the colour settings.
+type MeshKey = (u64, ColourField, bool, f64, f64);
+
 fn update_particle_mesh(
     run: Res<SimRun>,
     mut settings: ResMut<ColourSettings>,
     mut view: ResMut<SceneView>,
     mut particle_mesh: ResMut<ParticleMesh>,
     mut meshes: ResMut<Assets<Mesh>>,
-    mut drawn: Local<Option<(u64, u64, ColourField, bool, f64, f64)>>,
+    mut drawn: Local<Option<MeshKey>>,
 ) {
     // Paused, or between two steps: the mesh already shows this frame.
     let frame = run.frame();
     let key = (
-        frame.generation,
         frame.serial,
         settings.field,
         settings.auto_range,
