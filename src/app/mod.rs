@@ -305,14 +305,21 @@ fn update_rates(frame: &worker::Frame, status: &mut SimStatus) {
     }
 }
 
-/// Niceness of the solver's threads beside a window.
+/// Niceness of the solver's threads beside a window (the environment's
+/// `MPS_LAB_SOLVER_NICE`, 0..19, overrides it; 0: no change).
 const SOLVER_NICE: i32 = 10;
 
 /// Beside a window the solver's threads run at a lower priority: on a
 /// machine with few cores a frame gets the CPU it needs first, the solver
 /// everything left over (all of it while nothing is drawn).
 fn solver_yields_to_frames(run: Res<SimRun>) {
-    run.set_nice(SOLVER_NICE);
+    let nice = std::env::var("MPS_LAB_SOLVER_NICE")
+        .ok()
+        .and_then(|v| v.parse::<i32>().ok())
+        .map_or(SOLVER_NICE, |n| n.clamp(0, 19));
+    if nice > 0 {
+        run.set_nice(nice);
+    }
 }
 
 /// Single step, pause, and `speed × Δt_fixed` more simulated seconds per
