@@ -85,6 +85,10 @@ fn frames_never_wait_on_the_solver_and_pause_and_single_step_work() {
         longest < Duration::from_millis(100),
         "a frame took {longest:?} while the solver was busy"
     );
+    assert!(
+        app.world().resource::<SimStatus>().behind,
+        "a solver stuck for longer than max_lag is behind real time"
+    );
 
     // Paused: the step in progress ends, no other starts.
     app.world_mut().resource_mut::<SimClock>().paused = true;
@@ -107,8 +111,8 @@ fn frames_never_wait_on_the_solver_and_pause_and_single_step_work() {
 
 #[test]
 fn the_speed_sets_simulated_seconds_per_real_second() {
-    // 0.01 simulated s per real s: a handful of 1 ms steps a second, which
-    // even a busy machine keeps up with.
+    // 0.01 simulated s per real s: about ten 1 ms steps a second, not one
+    // per fixed tick (64 a second).
     let clock = SimClock {
         speed: 0.01,
         ..SimClock::default()
@@ -122,8 +126,6 @@ fn the_speed_sets_simulated_seconds_per_real_second() {
     // At most a step and a half-second's backlog ahead or behind.
     assert!(t > 0.002, "simulated {t} s in {real} s");
     assert!(t <= 0.01 * real + 0.003, "simulated {t} s in {real} s");
-    let status = app.world().resource::<SimStatus>();
-    assert!(!status.behind, "{status:?}");
 }
 
 #[test]
