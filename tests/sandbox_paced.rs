@@ -187,6 +187,8 @@ fn headless_and_the_paced_app_step_through_the_same_code() {
         progress: false,
         vtk_interval: Some(0.0),
         handle_ctrl_c: false,
+        checkpoint_every: None,
+        resume: false,
     })
     .expect("the headless run completes");
     let headless = std::fs::read_to_string(out.path().join("probes.csv")).expect("probes.csv");

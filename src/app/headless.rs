@@ -139,7 +139,7 @@ pub fn run_headless(options: HeadlessOptions) -> Result<Summary, HeadlessError> 
                     .expect("the solver thread answers")
             };
             summary.write(&out.join("summary.json"))?;
-            if finished && run.checkpoint_interval().is_some() {
+            if finished && (options.checkpoint_every.is_some() || options.resume) {
                 // Done: nothing left to resume.
                 let _ = std::fs::remove_file(&checkpoint);
             }
