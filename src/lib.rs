@@ -7,6 +7,8 @@
 //! - [`app`]: the Bevy plugin, headless runner and sandbox window.
 //! - [`bench`]: the solver benchmark.
 //! - [`signal`]: moving means and the noise figure of probe signals.
+//! - [`validation`]: error measures against the references (tests and sweeps).
+//! - [`sweep`]: `mps-lab sweep`: a grid of runs scored against a reference.
 
 pub mod app;
 pub mod bench;
@@ -14,4 +16,6 @@ pub mod case;
 pub mod mps;
 pub mod run;
 pub mod signal;
+pub mod sweep;
+pub mod validation;
 pub mod vtk;

@@ -1,17 +1,21 @@
-//! `mps-lab`: the sandbox window (default) or the headless runner (`--no-window`).
+//! `mps-lab`: the sandbox window (default), the headless runner
+//! (`--no-window`), or a sweep of headless runs (`mps-lab sweep FILE`).
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
-use clap::Parser;
+use clap::{Args, Parser, Subcommand};
 use mps_lab::app::headless::{HeadlessError, HeadlessOptions, run_headless};
 use mps_lab::app::window::{WindowOptions, run_window};
 use mps_lab::case::{CaseFile, DEFAULT_CASE, DEFAULT_CASE_NAME};
 
 /// Interactive MPS sandbox for impact hydrodynamics (wedge water entry).
 #[derive(Parser, Debug)]
-#[command(version, about)]
+#[command(version, about, args_conflicts_with_subcommands = true)]
 struct Cli {
+    /// `sweep`: a grid of headless runs scored against a reference.
+    #[command(subcommand)]
+    command: Option<Command>,
     /// Case file (TOML). Default: the source paper's 45° wedge drop, embedded.
     #[arg(long)]
     case: Option<PathBuf>,
@@ -63,6 +67,120 @@ struct Cli {
     /// from the finest; with `--out DIR` also write `DIR/accuracy.json`.
     #[arg(long, conflicts_with = "bench")]
     bench_accuracy: bool,
+}
+
+#[derive(Subcommand, Debug)]
+enum Command {
+    /// Run every point of a sweep file (a grid of `--set` values on a base
+    /// case), score each against the file's reference, and write
+    /// `sweep.csv`, `sweep.md` and `sweep.png` (docs/trade.md).
+    Sweep(SweepArgs),
+}
+
+#[derive(Args, Debug)]
+struct SweepArgs {
+    /// The sweep file (TOML).
+    file: PathBuf,
+    /// Output folder: `points/<k>/` per point and the tables (default
+    /// `out/<sweep file name>`); with `--collect`, where the tables go
+    /// (default: the collected folder).
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// Print one `mps-lab --no-window ...` command line per point (for GNU
+    /// parallel, `xargs -P`, a Slurm array) instead of running them; writes
+    /// `OUT/base.toml`, which they run.
+    #[arg(long, conflicts_with = "collect")]
+    print_commands: bool,
+    /// Build the tables from the point folders under DIR (the commands'
+    /// outputs) without running anything.
+    #[arg(long, value_name = "DIR")]
+    collect: Option<PathBuf>,
+    /// No line per point on stderr.
+    #[arg(long)]
+    quiet: bool,
+}
+
+fn sweep(args: &SweepArgs) -> ExitCode {
+    use mps_lab::sweep::{Sweep, collect, run_sweep};
+    let sweep = match Sweep::load(&args.file) {
+        Ok(s) => s,
+        Err(e) => {
+            eprintln!("error: {e}");
+            return ExitCode::from(2);
+        }
+    };
+    let default_out = || {
+        let stem = args
+            .file
+            .file_stem()
+            .map_or("sweep".into(), |s| s.to_string_lossy().into_owned());
+        Path::new("out").join(stem)
+    };
+    let result = if let Some(dir) = &args.collect {
+        let out = args.out.clone().unwrap_or_else(|| dir.clone());
+        collect(&sweep, dir, &out)
+    } else {
+        let dir = args.out.clone().unwrap_or_else(default_out);
+        if args.print_commands {
+            let exe = match std::env::current_exe() {
+                Ok(p) => p,
+                Err(e) => {
+                    eprintln!("error: cannot find this program's path: {e}");
+                    return ExitCode::from(2);
+                }
+            };
+            if let Err(e) = sweep.prepare(&dir) {
+                eprintln!("error: {e}");
+                return ExitCode::from(2);
+            }
+            for k in 0..sweep.points.len() {
+                println!("{}", sweep.command(&exe, &dir, k));
+            }
+            return ExitCode::SUCCESS;
+        }
+        let quiet = args.quiet;
+        run_sweep(&sweep, &dir, &mut |line| {
+            if !quiet {
+                eprintln!("{line}");
+            }
+        })
+    };
+    match result {
+        Ok(outcome) => {
+            if !args.quiet {
+                let failed = outcome
+                    .rows
+                    .iter()
+                    .filter(|r| r.status != "completed")
+                    .count();
+                let front: Vec<String> = outcome
+                    .rows
+                    .iter()
+                    .filter(|r| r.pareto)
+                    .map(|r| r.index.to_string())
+                    .collect();
+                eprintln!(
+                    "{} points ({} run now, {} from earlier runs, {failed} not completed); \
+                     Pareto front: {}; wrote {}",
+                    outcome.rows.len(),
+                    outcome.ran,
+                    outcome.reused,
+                    front.join(", "),
+                    outcome
+                        .files
+                        .iter()
+                        .map(|f| f.display().to_string())
+                        .collect::<Vec<_>>()
+                        .join(", ")
+                );
+            }
+            ExitCode::SUCCESS
+        }
+        Err(e) => {
+            eprintln!("error: {e}");
+            ExitCode::from(2)
+        }
+    }
 }
 
 /// Runs a benchmark that prints as it goes, then writes its figures to
@@ -119,6 +237,9 @@ fn load_case(cli: &Cli) -> Result<(CaseFile, String), String> {
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
+    if let Some(Command::Sweep(args)) = &cli.command {
+        return sweep(args);
+    }
     if cli.bench {
         return bench(cli.out.as_deref(), "bench.json", |print| {
             mps_lab::bench::run_all(print)

@@ -59,6 +59,31 @@ impl ProbeHistory {
         Ok(())
     }
 
+    /// Reads a `probes.csv` back: a header, then rows of numbers. `file`
+    /// names it in errors.
+    pub fn parse_csv(text: &str, file: &str) -> Result<Self, String> {
+        let mut lines = text.lines();
+        let header = lines.next().ok_or_else(|| format!("{file}: empty"))?;
+        let columns: Vec<String> = header.split(',').map(str::to_string).collect();
+        let mut rows = Vec::new();
+        for (k, line) in lines.enumerate() {
+            if line.trim().is_empty() {
+                continue;
+            }
+            let row = line
+                .split(',')
+                .map(|x| x.trim().parse::<f64>())
+                .collect::<Result<Vec<f64>, _>>()
+                .map_err(|e| format!("{file}: line {}: {e}", k + 2))?;
+            if row.len() != columns.len() {
+                // A row cut short by a stop mid-write: keep what is whole.
+                break;
+            }
+            rows.push(row);
+        }
+        Ok(Self { columns, rows })
+    }
+
     /// Writes the history as a CSV file.
     pub fn export_csv(&self, path: &Path) -> Result<(), RunError> {
         let io = |source| RunError::Output {

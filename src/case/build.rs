@@ -180,6 +180,11 @@ pub fn build_scene(case: &CaseFile, file: &str) -> Result<Scene, CaseError> {
                     x: p.x.unwrap_or_default(),
                     floor_y: 0.0,
                 },
+                ProbeType::HydrostaticDeviation => ProbeKind::HydrostaticDeviation {
+                    level: water_level,
+                    density: case.fluid.density,
+                    gravity: case.fluid.gravity,
+                },
             },
         })
         .collect();

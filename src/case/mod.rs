@@ -29,6 +29,45 @@ pub const DEFAULT_CASE: &str = include_str!("../../cases/wedge45_drop.toml");
 /// File name shown for the embedded default case.
 pub const DEFAULT_CASE_NAME: &str = "cases/wedge45_drop.toml (embedded)";
 
+/// Every shipped case, embedded in the binary: its path in the repository
+/// (`cases/NAME.toml`) and its text. A sweep file may name one as its base
+/// without the file being on disk.
+pub const SHIPPED_CASES: [(&str, &str); 6] = [
+    (
+        "cases/dam_break.toml",
+        include_str!("../../cases/dam_break.toml"),
+    ),
+    (
+        "cases/dam_break_marrone.toml",
+        include_str!("../../cases/dam_break_marrone.toml"),
+    ),
+    (
+        "cases/hydrostatic.toml",
+        include_str!("../../cases/hydrostatic.toml"),
+    ),
+    (
+        "cases/wedge30_constant_velocity.toml",
+        include_str!("../../cases/wedge30_constant_velocity.toml"),
+    ),
+    (
+        "cases/wedge45_archimedes.toml",
+        include_str!("../../cases/wedge45_archimedes.toml"),
+    ),
+    ("cases/wedge45_drop.toml", DEFAULT_CASE),
+];
+
+/// The text of a shipped case named `cases/NAME.toml`, `NAME.toml` or `NAME`.
+pub fn shipped_case(name: &str) -> Option<(&'static str, &'static str)> {
+    let stem = name
+        .trim_start_matches("./")
+        .trim_start_matches("cases/")
+        .trim_end_matches(".toml");
+    SHIPPED_CASES
+        .iter()
+        .find(|(path, _)| path.trim_start_matches("cases/").trim_end_matches(".toml") == stem)
+        .copied()
+}
+
 /// Why a case could not be loaded.
 #[derive(Debug, thiserror::Error)]
 pub enum CaseError {
@@ -203,6 +242,9 @@ pub enum ProbeType {
     SurgeFront,
     /// Water height at `x`.
     WaterHeight,
+    /// RMS deviation of the interior fluid's pressure from the still-water
+    /// `ρ g (H - y)`, Pa, `H` the water level (`hydrostatic` sweeps score it).
+    HydrostaticDeviation,
 }
 
 /// `[[probe]]`.
@@ -211,7 +253,7 @@ pub enum ProbeType {
 pub struct ProbeSection {
     /// Column name in `probes.csv`.
     pub name: String,
-    /// `pressure`, `surge_front` or `water_height`.
+    /// `pressure`, `surge_front`, `water_height` or `hydrostatic_deviation`.
     pub kind: ProbeType,
     /// `[x, y]`, m (pressure probes).
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -593,7 +635,7 @@ impl CaseFile {
                         Bound::AtMost(t.width).of("tank.width"),
                     )?;
                 }
-                ProbeType::SurgeFront => {}
+                ProbeType::SurgeFront | ProbeType::HydrostaticDeviation => {}
             }
         }
         if let Some(w) = &self.wedge {

@@ -44,6 +44,17 @@ pub enum ProbeKind {
     /// furthest fluid particle within `1.5 l0` of the right face (the root of
     /// the jet along the face included).
     WettedHalfWidth,
+    /// RMS over the interior fluid particles (those with a pressure
+    /// equation) of `P - ρ g (level - y)`, Pa: how far the pressure field
+    /// lies from still water's.
+    HydrostaticDeviation {
+        /// Still-water level, m.
+        level: f64,
+        /// Fluid density, kg/m³.
+        density: f64,
+        /// Gravity, m/s² (downward, positive).
+        gravity: f64,
+    },
 }
 
 /// A named probe.
@@ -59,7 +70,9 @@ impl Probe {
     /// Column names this probe writes, with SI units in brackets.
     pub fn columns(&self) -> Vec<String> {
         match self.kind {
-            ProbeKind::Pressure { .. } | ProbeKind::BodyPressure { .. } => {
+            ProbeKind::Pressure { .. }
+            | ProbeKind::BodyPressure { .. }
+            | ProbeKind::HydrostaticDeviation { .. } => {
                 vec![format!("{}[Pa]", self.name)]
             }
             ProbeKind::SurgeFront { .. }
@@ -95,6 +108,11 @@ impl Probe {
                 None => out.extend([0.0; 4]),
             },
             ProbeKind::WettedHalfWidth => out.push(wetted_half_width(sim)),
+            ProbeKind::HydrostaticDeviation {
+                level,
+                density,
+                gravity,
+            } => out.push(hydrostatic_deviation(sim, level, density, gravity)),
         }
     }
 }
@@ -177,4 +195,23 @@ pub fn wetted_half_width(sim: &Simulation) -> f64 {
         }
     }
     furthest * body.wedge.deadrise.cos()
+}
+
+/// RMS of `P - ρ g (level - y)` over the fluid particles with a pressure
+/// equation, Pa (see [`ProbeKind::HydrostaticDeviation`]); 0 when there are none.
+pub fn hydrostatic_deviation(sim: &Simulation, level: f64, density: f64, gravity: f64) -> f64 {
+    let p = sim.particles();
+    let (mut sum, mut count) = (0.0, 0usize);
+    for i in 0..p.len() {
+        if p.kind[i] == ParticleKind::Fluid && p.condition[i] == PressureCondition::Interior {
+            let expected = density * gravity * (level - p.position[i].y);
+            sum += (p.pressure[i] - expected).powi(2);
+            count += 1;
+        }
+    }
+    if count == 0 {
+        0.0
+    } else {
+        (sum / count as f64).sqrt()
+    }
 }

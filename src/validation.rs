@@ -1,0 +1,523 @@
+//! Error measures against the project's references (`docs/validation.md`),
+//! computed from what a run records: its probe history and, for the wedge,
+//! its summary figures. The validation tests and `mps-lab sweep` share them.
+//! No Bevy here.
+//!
+//! - [`martin_moyce_front`]: the dam-break surge front against Martin &
+//!   Moyce (1952), the clock anchored at Z = 1.44, T = 1.19.
+//! - [`hydrostatic_error`]: the `hydrostatic_deviation` probe over ρ g H.
+//! - [`wagner_force_coefficient`], [`wagner_probe_peaks`]: a constant-speed
+//!   wedge entry against Wagner (1932).
+//! - [`FineFigures`]: impact speed, mean force after impact and smoothed
+//!   probe peaks, compared between two runs of one case.
+
+use std::f64::consts::{FRAC_PI_2, PI};
+
+use glam::DVec2;
+
+use crate::case::CaseFile;
+use crate::mps::{ParticleKind, PressureCondition, Simulation};
+use crate::run::{ProbeHistory, is_noisy_quantity};
+use crate::signal::noise_figure;
+
+/// Why a measure could not be computed from a run's record.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum MetricError {
+    /// The probe history has no column starting with this prefix or ending
+    /// with this unit.
+    #[error("no `{0}` column in the probe record (the case lacks the probe)")]
+    MissingColumn(String),
+    /// The case lacks what the reference needs.
+    #[error("the case has no {0}")]
+    MissingCase(&'static str),
+    /// The run stopped before the reference's window was covered.
+    #[error("the run did not reach {0}")]
+    NotReached(String),
+}
+
+/// Martin & Moyce, Table 2 (n² = 2): `(T, Z)`, T = t √(2g/a), Z = x/a.
+pub const MARTIN_MOYCE: [(f64, f64); 11] = [
+    (1.19, 1.44),
+    (1.43, 1.67),
+    (1.63, 1.89),
+    (1.83, 2.11),
+    (1.98, 2.33),
+    (2.20, 2.56),
+    (2.32, 2.78),
+    (2.51, 3.00),
+    (2.65, 3.22),
+    (2.83, 3.44),
+    (2.98, 3.67),
+];
+
+/// The simulated surge front at each tabulated T of [`MARTIN_MOYCE`].
+#[derive(Clone, Debug, PartialEq)]
+pub struct FrontComparison {
+    /// Shift applied to the simulated T so that Z = 1.44 at T = 1.19.
+    pub shift: f64,
+    /// `(T, simulated Z, relative error Z/Z_exp − 1)` per tabulated point.
+    pub points: Vec<(f64, f64, f64)>,
+}
+
+impl FrontComparison {
+    /// RMS of the relative errors.
+    pub fn rms(&self) -> f64 {
+        rms(self.points.iter().map(|p| p.2))
+    }
+    /// Largest relative error in magnitude.
+    pub fn max_abs(&self) -> f64 {
+        self.points.iter().map(|p| p.2.abs()).fold(0.0, f64::max)
+    }
+}
+
+/// RMS of a sequence (0 for none).
+pub fn rms(values: impl IntoIterator<Item = f64>) -> f64 {
+    let (sum, n) = values
+        .into_iter()
+        .fold((0.0, 0usize), |(s, n), v| (s + v * v, n + 1));
+    if n == 0 { 0.0 } else { (sum / n as f64).sqrt() }
+}
+
+/// The surge front of a dam break (`surge_front` probe) against Martin &
+/// Moyce: column width `a` (m), gravity `g` (m/s²). The simulated clock is
+/// shifted so that the front reaches Z = 1.44 at T = 1.19 (their clock's
+/// anchor), then Z is interpolated at each tabulated T.
+pub fn martin_moyce_front(
+    history: &ProbeHistory,
+    a: f64,
+    g: f64,
+) -> Result<FrontComparison, MetricError> {
+    let front = history
+        .column("front")
+        .ok_or_else(|| MetricError::MissingColumn("front".into()))?;
+    let scale = (2.0 * g / a).sqrt();
+    let samples: Vec<(f64, f64)> = history
+        .rows
+        .iter()
+        .map(|r| (r[0] * scale, r[front] / a))
+        .collect();
+    let (t_anchor, _) = crossing(&samples, |s| s.1 >= 1.44, |s| s.1, 1.44)
+        .ok_or_else(|| MetricError::NotReached("a surge front of Z = 1.44".into()))?;
+    let shift = 1.19 - t_anchor;
+    let points = MARTIN_MOYCE
+        .iter()
+        .map(|&(t, z_exp)| {
+            let (_, z) = crossing(&samples, |s| s.0 + shift >= t, |s| s.0, t - shift)
+                .ok_or_else(|| MetricError::NotReached(format!("T = {t} (anchored)")))?;
+            Ok((t, z, z / z_exp - 1.0))
+        })
+        .collect::<Result<_, MetricError>>()?;
+    Ok(FrontComparison { shift, points })
+}
+
+/// The first sample where `reached` holds, linearly interpolated with the one
+/// before at `along(sample) = target`: `(T, Z)`. None if never, or at the first.
+fn crossing(
+    samples: &[(f64, f64)],
+    reached: impl Fn(&(f64, f64)) -> bool,
+    along: impl Fn(&(f64, f64)) -> f64,
+    target: f64,
+) -> Option<(f64, f64)> {
+    let k = samples.iter().position(reached)?;
+    if k == 0 {
+        return None;
+    }
+    let (s0, s1) = (samples[k - 1], samples[k]);
+    let (a0, a1) = (along(&s0), along(&s1));
+    let f = if a1 == a0 {
+        1.0
+    } else {
+        (target - a0) / (a1 - a0)
+    };
+    Some((s0.0 + f * (s1.0 - s0.0), s0.1 + f * (s1.1 - s0.1)))
+}
+
+/// Window over which a still tank is scored, s before the end.
+pub const HYDROSTATIC_WINDOW: f64 = 0.2;
+
+/// The mean of the `hydrostatic_deviation` probe (the RMS of
+/// `P - ρ g (H - y)` over the interior fluid) over the last
+/// [`HYDROSTATIC_WINDOW`] s of the record, over `ρ g H`.
+pub fn hydrostatic_error(history: &ProbeHistory, case: &CaseFile) -> Result<f64, MetricError> {
+    let column = case
+        .probes
+        .iter()
+        .find(|p| p.kind == crate::case::ProbeType::HydrostaticDeviation)
+        .and_then(|p| history.column(&format!("{}[", p.name)))
+        .ok_or_else(|| MetricError::MissingColumn("hydrostatic_deviation probe".into()))?;
+    let depth = case
+        .fluid_blocks
+        .iter()
+        .map(|b| b.y_max)
+        .fold(0.0, f64::max);
+    if depth <= 0.0 {
+        return Err(MetricError::MissingCase("fluid block"));
+    }
+    let end = history.rows.last().map_or(0.0, |r| r[0]);
+    let window: Vec<f64> = history
+        .rows
+        .iter()
+        .filter(|r| r[0] > end - HYDROSTATIC_WINDOW)
+        .map(|r| r[column])
+        .collect();
+    if window.is_empty() || end <= 0.0 {
+        return Err(MetricError::NotReached("any step".into()));
+    }
+    let mean = window.iter().sum::<f64>() / window.len() as f64;
+    Ok(mean / (case.fluid.density * case.fluid.gravity * depth))
+}
+
+/// The RMS of `P - ρ g (depth - y)` over the interior fluid, over `ρ g depth`:
+/// the hydrostatic test's per-sample figure (the probe's, relative).
+pub fn hydrostatic_rms(sim: &Simulation, density: f64, gravity: f64, depth: f64) -> f64 {
+    crate::mps::probes::hydrostatic_deviation(sim, depth, density, gravity)
+        / (density * gravity * depth)
+}
+
+/// Window of the Wagner comparison, s after the keel touches the water:
+/// Wagner's wetted half-width grows from 0.027 to 0.109 m (30°, 1 m/s).
+pub const WAGNER_WINDOW: (f64, f64) = (0.01, 0.04);
+
+/// Wagner's force coefficient `F/(ρ V³ t) = (π³/4) cot²β`, β the deadrise (rad).
+pub fn wagner_force_theory(deadrise: f64) -> f64 {
+    PI.powi(3) / 4.0 / deadrise.tan().powi(2)
+}
+
+/// Wagner's peak pressure coefficient `Cp_max = ((π/2) cot β)²`.
+pub fn wagner_cp_theory(deadrise: f64) -> f64 {
+    (FRAC_PI_2 / deadrise.tan()).powi(2)
+}
+
+/// Wagner's wetted half-width growth `dc/dt = (π/2) V cot β`, m/s.
+pub fn wagner_width_slope(speed: f64, deadrise: f64) -> f64 {
+    FRAC_PI_2 * speed / deadrise.tan()
+}
+
+/// A constant-velocity wedge's entry: `(deadrise rad, speed m/s, contact
+/// time s)` from its case (the keel starts `drop_height` above the water).
+pub fn wedge_entry(case: &CaseFile) -> Result<(f64, f64, f64), MetricError> {
+    let w = case
+        .wedge
+        .as_ref()
+        .ok_or(MetricError::MissingCase("[wedge]"))?;
+    let speed = w.velocity.unwrap_or_default();
+    if w.motion != crate::case::MotionType::ConstantVelocity || speed <= 0.0 {
+        return Err(MetricError::MissingCase(
+            "wedge with motion = \"constant_velocity\" and velocity > 0",
+        ));
+    }
+    Ok((w.deadrise_deg.to_radians(), speed, w.drop_height / speed))
+}
+
+/// Least-squares fit of `F_y = C_F ρ V³ t` through the origin over
+/// `window` (s after `contact`), each sample weighted by its time step, from
+/// the body-force column (`…_fy[N/m]`): `C_F`.
+pub fn wagner_force_coefficient(
+    history: &ProbeHistory,
+    contact: f64,
+    density: f64,
+    speed: f64,
+    window: (f64, f64),
+) -> Result<f64, MetricError> {
+    let force = history
+        .columns
+        .iter()
+        .position(|c| c.ends_with("_fy[N/m]"))
+        .ok_or_else(|| MetricError::MissingColumn("_fy[N/m]".into()))?;
+    let end = history.rows.last().map_or(0.0, |r| r[0]);
+    if end + 1e-9 < contact + window.1 {
+        return Err(MetricError::NotReached(format!(
+            "t = {:.4} s (contact + {} s)",
+            contact + window.1,
+            window.1
+        )));
+    }
+    let (mut force_t, mut t_t) = (0.0, 0.0);
+    for pair in history.rows.windows(2) {
+        let dt = pair[1][0] - pair[0][0];
+        let t = pair[1][0] - contact;
+        if t < window.0 || t > window.1 + 1e-12 {
+            continue;
+        }
+        force_t += pair[1][force] * t * dt;
+        t_t += t * t * dt;
+    }
+    if t_t <= 0.0 {
+        return Err(MetricError::NotReached("the Wagner window".into()));
+    }
+    Ok(force_t / t_t / (density * speed.powi(3)))
+}
+
+/// The smoothed peak (largest centred moving mean, `noise_window` s wide)
+/// of each wedge face probe `P1…` over `½ρV²`, for the probes whose point
+/// Wagner's wetted half-width passes before the record ends: `(column,
+/// distance m, Cp)`.
+pub fn wagner_probe_peaks(
+    history: &ProbeHistory,
+    case: &CaseFile,
+    noise_window: f64,
+) -> Result<Vec<(String, f64, f64)>, MetricError> {
+    let (deadrise, speed, contact) = wedge_entry(case)?;
+    let distances = &case.wedge.as_ref().expect("checked").probe_distances;
+    let end = history.rows.last().map_or(0.0, |r| r[0]);
+    let times: Vec<f64> = history.rows.iter().map(|r| r[0]).collect();
+    let dynamic = 0.5 * case.fluid.density * speed * speed;
+    let slope = wagner_width_slope(speed, deadrise);
+    let mut peaks = Vec::new();
+    for (i, d) in distances.iter().enumerate() {
+        let name = format!("P{}[", i + 1);
+        let column = history
+            .column(&name)
+            .ok_or_else(|| MetricError::MissingColumn(name.clone()))?;
+        // Wagner's wetted region reaches the point at x = d cos β; allow
+        // the smoothing window after it for the peak to be seen.
+        let passes = contact + d * deadrise.cos() / slope;
+        if passes + noise_window > end {
+            continue;
+        }
+        let values: Vec<f64> = history.rows.iter().map(|r| r[column]).collect();
+        let figure = noise_figure(&times, &values, noise_window);
+        peaks.push((
+            history.columns[column].clone(),
+            *d,
+            figure.smoothed_max / dynamic,
+        ));
+    }
+    if peaks.is_empty() {
+        return Err(MetricError::NotReached(
+            "Wagner's wetted width at any face probe".into(),
+        ));
+    }
+    Ok(peaks)
+}
+
+/// Time-averaged pressure on the wedge's right face binned by
+/// `ξ = x / c_Wagner(t)`: the peak pressure measure of
+/// `tests/wedge_wagner.rs`, which reads the particles every step (a probe
+/// record does not hold them).
+#[derive(Clone, Debug)]
+pub struct FacePressureBins {
+    width_slope: f64,
+    bin: f64,
+    right_normal: DVec2,
+    sums: Vec<(f64, f64)>,
+}
+
+impl FacePressureBins {
+    /// `bins` bins `bin` wide in ξ, for a wedge of `deadrise` (rad) at `speed` (m/s).
+    pub fn new(deadrise: f64, speed: f64, bin: f64, bins: usize) -> Self {
+        Self {
+            width_slope: wagner_width_slope(speed, deadrise),
+            bin,
+            right_normal: DVec2::new(deadrise.sin(), -deadrise.cos()),
+            sums: vec![(0.0, 0.0); bins],
+        }
+    }
+
+    /// Adds the right face's surface pressures at `t` s after contact,
+    /// weighted by the step `dt`.
+    pub fn sample(&mut self, sim: &Simulation, t: f64, dt: f64) {
+        let Some(body) = sim.body() else { return };
+        let c = self.width_slope * t;
+        let p = sim.particles();
+        for (k, i) in body.particle_range().enumerate() {
+            if p.kind[i] != ParticleKind::BodySurface || body.shape.normals[k] != self.right_normal
+            {
+                continue;
+            }
+            let pressure = if p.condition[i] == PressureCondition::Interior {
+                p.pressure[i]
+            } else {
+                0.0
+            };
+            let xi = (p.position[i].x - body.keel.x) / c;
+            let bin = (xi / self.bin) as usize;
+            if let Some(b) = self.sums.get_mut(bin) {
+                b.0 += pressure * dt;
+                b.1 += dt;
+            }
+        }
+    }
+
+    /// The largest bin mean over `dynamic` (½ρV²) and the ξ of its bin centre.
+    pub fn peak(&self, dynamic: f64) -> (f64, f64) {
+        let (bin, cp) = self
+            .sums
+            .iter()
+            .map(|(sum, time)| {
+                if *time > 0.0 {
+                    sum / time / dynamic
+                } else {
+                    0.0
+                }
+            })
+            .enumerate()
+            .fold(
+                (0, 0.0),
+                |best, (i, cp)| if cp > best.1 { (i, cp) } else { best },
+            );
+        (cp, (bin as f64 + 0.5) * self.bin)
+    }
+}
+
+/// Least-squares line through `(t, c)`: slope and R².
+pub fn linear_fit(points: &[(f64, f64)]) -> (f64, f64) {
+    let n = points.len() as f64;
+    let mean_t = points.iter().map(|p| p.0).sum::<f64>() / n;
+    let mean_c = points.iter().map(|p| p.1).sum::<f64>() / n;
+    let (mut stc, mut stt, mut scc) = (0.0, 0.0, 0.0);
+    for (t, c) in points {
+        stc += (t - mean_t) * (c - mean_c);
+        stt += (t - mean_t).powi(2);
+        scc += (c - mean_c).powi(2);
+    }
+    (stc / stt, stc * stc / (stt * scc))
+}
+
+/// A wedge run's figures that a finer run of the same case is expected to
+/// converge: the `fine` reference of `mps-lab sweep`.
+#[derive(Clone, Debug, PartialEq)]
+pub struct FineFigures {
+    /// Downward speed at impact, m/s (the summary's `wedge.impact_velocity`).
+    pub impact_speed: Option<f64>,
+    /// Mean vertical fluid force after impact, N/m.
+    pub mean_force_after_impact: Option<f64>,
+    /// Smoothed peak of each pressure column, Pa: `(column, value)`.
+    pub probe_peaks: Vec<(String, f64)>,
+}
+
+impl FineFigures {
+    /// From a probe record, the impact time and speed (None if the keel
+    /// never reached the water) and the smoothing width, s.
+    pub fn from_record(
+        history: &ProbeHistory,
+        impact_time: Option<f64>,
+        impact_speed: Option<f64>,
+        noise_window: f64,
+    ) -> Self {
+        let force = history.columns.iter().position(|c| c.ends_with("_fy[N/m]"));
+        let mean_force_after_impact = force.zip(impact_time).and_then(|(f, t0)| {
+            let after: Vec<f64> = history
+                .rows
+                .iter()
+                .filter(|r| r[0] > t0)
+                .map(|r| r[f])
+                .collect();
+            (!after.is_empty()).then(|| after.iter().sum::<f64>() / after.len() as f64)
+        });
+        let times: Vec<f64> = history.rows.iter().map(|r| r[0]).collect();
+        let probe_peaks = history
+            .columns
+            .iter()
+            .enumerate()
+            .filter(|(_, c)| c.ends_with("[Pa]") && is_noisy_quantity(c))
+            .map(|(k, c)| {
+                let values: Vec<f64> = history.rows.iter().map(|r| r[k]).collect();
+                (
+                    c.clone(),
+                    noise_figure(&times, &values, noise_window).smoothed_max,
+                )
+            })
+            .collect();
+        Self {
+            impact_speed,
+            mean_force_after_impact,
+            probe_peaks,
+        }
+    }
+
+    /// Relative differences `self/finest − 1`: `(figure, difference)` for
+    /// the impact speed, the mean force after impact and each probe peak
+    /// that both have (a zero reference is skipped).
+    pub fn differences(&self, finest: &FineFigures) -> Vec<(String, f64)> {
+        let relative = |a: f64, b: f64| (b != 0.0).then(|| a / b - 1.0);
+        let mut out = Vec::new();
+        if let (Some(a), Some(b)) = (self.impact_speed, finest.impact_speed)
+            && let Some(d) = relative(a, b)
+        {
+            out.push(("impact_speed".to_string(), d));
+        }
+        if let (Some(a), Some(b)) = (self.mean_force_after_impact, finest.mean_force_after_impact)
+            && let Some(d) = relative(a, b)
+        {
+            out.push(("mean_force".to_string(), d));
+        }
+        for (column, a) in &self.probe_peaks {
+            if let Some((_, b)) = finest.probe_peaks.iter().find(|(c, _)| c == column)
+                && let Some(d) = relative(*a, *b)
+            {
+                let name = column.split('[').next().unwrap_or(column);
+                out.push((format!("peak_{name}"), d));
+            }
+        }
+        out
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn history(columns: &[&str], rows: Vec<Vec<f64>>) -> ProbeHistory {
+        ProbeHistory {
+            columns: columns.iter().map(|c| c.to_string()).collect(),
+            rows,
+        }
+    }
+
+    #[test]
+    fn a_front_on_the_table_scores_zero() {
+        // A front that follows Martin & Moyce's table exactly (piecewise
+        // linear through it, in T and Z units with a = 1, 2g/a = 1).
+        let g = 0.5;
+        let mut rows = vec![vec![0.0, 1.0]];
+        rows.extend(MARTIN_MOYCE.iter().map(|&(t, z)| vec![t, z]));
+        rows.push(vec![3.2, 3.9]);
+        let h = history(&["t[s]", "front[m]"], rows);
+        let c = martin_moyce_front(&h, 1.0, g).expect("scores");
+        assert!(c.shift.abs() < 1e-12);
+        assert!(c.rms() < 1e-12, "{c:?}");
+    }
+
+    #[test]
+    fn a_front_that_stops_early_is_not_reached() {
+        let h = history(&["t[s]", "front[m]"], vec![vec![0.0, 1.0], vec![1.0, 1.2]]);
+        assert!(matches!(
+            martin_moyce_front(&h, 1.0, 0.5),
+            Err(MetricError::NotReached(_))
+        ));
+    }
+
+    #[test]
+    fn a_force_growing_as_wagner_fits_its_coefficient() {
+        let (rho, v, contact, cf) = (1000.0, 1.0, 0.005, 23.0);
+        let rows: Vec<Vec<f64>> = (0..=500)
+            .map(|k| {
+                let t = k as f64 * 1e-4;
+                vec![t, cf * rho * v.powi(3) * (t - contact).max(0.0)]
+            })
+            .collect();
+        let h = history(&["t[s]", "wedge_fy[N/m]"], rows);
+        let fitted = wagner_force_coefficient(&h, contact, rho, v, WAGNER_WINDOW).expect("fits");
+        assert!((fitted / cf - 1.0).abs() < 1e-9, "{fitted}");
+    }
+
+    #[test]
+    fn fine_differences_are_relative() {
+        let a = FineFigures {
+            impact_speed: Some(1.1),
+            mean_force_after_impact: Some(90.0),
+            probe_peaks: vec![("P1[Pa]".into(), 200.0)],
+        };
+        let b = FineFigures {
+            impact_speed: Some(1.0),
+            mean_force_after_impact: Some(100.0),
+            probe_peaks: vec![("P1[Pa]".into(), 100.0)],
+        };
+        let d = a.differences(&b);
+        let names: Vec<&str> = d.iter().map(|x| x.0.as_str()).collect();
+        assert_eq!(names, ["impact_speed", "mean_force", "peak_P1"]);
+        assert!((d[0].1 - 0.1).abs() < 1e-12 && (d[1].1 + 0.1).abs() < 1e-12);
+        assert!((d[2].1 - 1.0).abs() < 1e-12);
+    }
+}
