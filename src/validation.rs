@@ -236,7 +236,9 @@ pub fn wagner_force_coefficient(
     for pair in history.rows.windows(2) {
         let dt = pair[1][0] - pair[0][0];
         let t = pair[1][0] - contact;
-        if t < window.0 || t > window.1 + 1e-12 {
+        // Every step that starts before the window's end and ends inside
+        // or past its start (a run stepped while t < window end).
+        if t < window.0 || pair[0][0] - contact >= window.1 {
             continue;
         }
         force_t += pair[1][force] * t * dt;
@@ -490,7 +492,7 @@ mod tests {
 
     #[test]
     fn a_force_growing_as_wagner_fits_its_coefficient() {
-        let (rho, v, contact, cf) = (1000.0, 1.0, 0.005, 23.0);
+        let (rho, v, contact, cf): (f64, f64, f64, f64) = (1000.0, 1.0, 0.005, 23.0);
         let rows: Vec<Vec<f64>> = (0..=500)
             .map(|k| {
                 let t = k as f64 * 1e-4;

@@ -16,24 +16,11 @@ mod common;
 
 use mps_lab::app::headless::{HeadlessOptions, run_headless};
 use mps_lab::case::CaseFile;
-
-/// Martin & Moyce, Table 2 (n² = 2), T from 1.0 to 3.0.
-const MARTIN_MOYCE: [(f64, f64); 11] = [
-    (1.19, 1.44),
-    (1.43, 1.67),
-    (1.63, 1.89),
-    (1.83, 2.11),
-    (1.98, 2.33),
-    (2.20, 2.56),
-    (2.32, 2.78),
-    (2.51, 3.00),
-    (2.65, 3.22),
-    (2.83, 3.44),
-    (2.98, 3.67),
-];
+use mps_lab::run::ProbeHistory;
+use mps_lab::validation::martin_moyce_front;
 
 /// Relative error of Z at each tabulated T, the simulated clock anchored
-/// at Z = 1.44, T = 1.19; and the shift applied.
+/// at Z = 1.44, T = 1.19 (`mps_lab::validation`); and the shift applied.
 fn front_errors() -> (Vec<(f64, f64, f64)>, f64) {
     let case = CaseFile::load(
         "cases/dam_break.toml".as_ref(),
@@ -53,42 +40,9 @@ fn front_errors() -> (Vec<(f64, f64, f64)>, f64) {
     };
     run_headless(options).expect("dam break runs");
     let csv = std::fs::read_to_string(out.path().join("probes.csv")).expect("probes.csv");
-    let mut lines = csv.lines();
-    let header: Vec<&str> = lines.next().expect("header").split(',').collect();
-    let front = header
-        .iter()
-        .position(|c| c.starts_with("front"))
-        .expect("front column");
-    let scale = (2.0 * g / a).sqrt();
-    let samples: Vec<(f64, f64)> = lines
-        .map(|l| {
-            let v: Vec<f64> = l.split(',').map(|x| x.parse().expect("number")).collect();
-            (v[0] * scale, v[front] / a)
-        })
-        .collect();
-    // The simulated T at which the front first reaches Z = 1.44.
-    let k = samples
-        .iter()
-        .position(|s| s.1 >= 1.44)
-        .expect("the front reaches Z = 1.44");
-    let (t0, z0) = samples[k - 1];
-    let (t1, z1) = samples[k];
-    let t_anchor = t0 + (t1 - t0) * (1.44 - z0) / (z1 - z0);
-    let shift = 1.19 - t_anchor;
-    let errors = MARTIN_MOYCE
-        .iter()
-        .map(|&(t, z_exp)| {
-            let k = samples
-                .iter()
-                .position(|s| s.0 + shift >= t)
-                .expect("run reaches T");
-            let (t0, z0) = samples[k - 1];
-            let (t1, z1) = samples[k];
-            let z = z0 + (z1 - z0) * (t - shift - t0) / (t1 - t0);
-            (t, z, z / z_exp - 1.0)
-        })
-        .collect();
-    (errors, shift)
+    let history = ProbeHistory::parse_csv(&csv, "probes.csv").expect("probes.csv parses");
+    let comparison = martin_moyce_front(&history, a, g).expect("the front covers T = 1.19..3");
+    (comparison.points, comparison.shift)
 }
 
 fn report(errors: &[(f64, f64, f64)]) -> f64 {

@@ -10,8 +10,9 @@
 mod common;
 
 use mps_lab::case::CaseFile;
-use mps_lab::mps::{ParticleKind, PressureCondition};
+use mps_lab::mps::ParticleKind;
 use mps_lab::run::Run;
+use mps_lab::validation::{hydrostatic_error, hydrostatic_rms};
 
 /// Settles the tank at `max_dt` (s) and checks it; the measured figures
 /// for this case's schemes (mixed source, neighbour-distribution surface,
@@ -30,6 +31,7 @@ fn settles_to_rho_g_h(max_dt: f64) {
     let depth = case.fluid_blocks[0].y_max;
     let width = case.tank.width;
     let end = case.case.end_time;
+    let scored = case.clone();
     let mut run = Run::new(case, "cases/hydrostatic.toml").expect("scene builds");
 
     // RMS deviation sampled every 10 steps over the last 0.2 s.
@@ -38,17 +40,7 @@ fn settles_to_rho_g_h(max_dt: f64) {
         run.step().expect("step succeeds");
         let sim = run.sim();
         if sim.time() > end - 0.2 && sim.steps().is_multiple_of(10) {
-            let p = sim.particles();
-            let (mut sum, mut count) = (0.0, 0usize);
-            for i in 0..p.len() {
-                if p.kind[i] == ParticleKind::Fluid && p.condition[i] == PressureCondition::Interior
-                {
-                    let expected = rho * g * (depth - p.position[i].y);
-                    sum += (p.pressure[i] - expected).powi(2);
-                    count += 1;
-                }
-            }
-            rms_samples.push((sum / count as f64).sqrt() / (rho * g * depth));
+            rms_samples.push(hydrostatic_rms(sim, rho, g, depth));
         }
     }
 
@@ -79,6 +71,14 @@ fn settles_to_rho_g_h(max_dt: f64) {
         rms <= 0.03,
         "RMS pressure noise {:.1}% of rho g H",
         rms * 100.0
+    );
+
+    // The sweep's measure (the hydrostatic_deviation probe, every step)
+    // agrees with the sampled one.
+    let probe = hydrostatic_error(run.history(), &scored).expect("p_dev probe");
+    assert!(
+        (probe - rms).abs() < 0.005,
+        "probe figure {probe} vs sampled {rms}"
     );
 
     let sim = run.sim();

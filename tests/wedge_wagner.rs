@@ -27,15 +27,14 @@
 
 mod common;
 
-use std::f64::consts::{FRAC_PI_2, PI};
 use std::path::Path;
 
 use mps_lab::case::CaseFile;
-use mps_lab::mps::{ParticleKind, PressureCondition};
 use mps_lab::run::Run;
-
-/// Window start and end, s after the keel touches the water.
-const WINDOW: (f64, f64) = (0.01, 0.04);
+use mps_lab::validation::{
+    FacePressureBins, WAGNER_WINDOW as WINDOW, linear_fit, wagner_cp_theory,
+    wagner_force_coefficient, wagner_force_theory, wagner_width_slope,
+};
 /// Width of the `ξ = x/c` bins of the pressure profile.
 const BIN: f64 = 0.1;
 /// Bins over `0 ≤ ξ < 1.5`.
@@ -71,11 +70,9 @@ fn measure(l0: f64) -> Coefficients {
     let speed = -body.velocity;
     let contact = (body.keel.y - run.water_level()) / speed;
     let beta = body.wedge.deadrise;
-    let wagner_width_slope = FRAC_PI_2 * speed / beta.tan();
-    let right_normal = glam::DVec2::new(beta.sin(), -beta.cos());
+    let wagner_width_slope = wagner_width_slope(speed, beta);
 
-    let (mut force_t, mut t_t) = (0.0, 0.0);
-    let mut bins = vec![(0.0, 0.0); BINS];
+    let mut bins = FacePressureBins::new(beta, speed, BIN, BINS);
     let mut widths = Vec::new();
     let width_column = run
         .history()
@@ -87,30 +84,9 @@ fn measure(l0: f64) -> Coefficients {
         if t < WINDOW.0 {
             continue;
         }
-        let sim = run.sim();
-        let body = sim.body().expect("wedge");
-        force_t += body.fluid_force.y * t * stats.dt;
-        t_t += t * t * stats.dt;
         let row = run.history().rows.last().expect("a row per step");
         widths.push((t, row[width_column]));
-        let c = wagner_width_slope * t;
-        let p = sim.particles();
-        for (k, i) in body.particle_range().enumerate() {
-            if p.kind[i] != ParticleKind::BodySurface || body.shape.normals[k] != right_normal {
-                continue;
-            }
-            let pressure = if p.condition[i] == PressureCondition::Interior {
-                p.pressure[i]
-            } else {
-                0.0
-            };
-            let xi = (p.position[i].x - body.keel.x) / c;
-            let bin = (xi / BIN) as usize;
-            if bin < BINS {
-                bins[bin].0 += pressure * stats.dt;
-                bins[bin].1 += stats.dt;
-            }
-        }
+        bins.sample(run.sim(), t, stats.dt);
     }
     let ppe = run.ppe_summary().clone();
     let unconverged = ppe.unconverged_steps;
@@ -118,27 +94,15 @@ fn measure(l0: f64) -> Coefficients {
         unconverged, 0,
         "{unconverged} pressure solves did not converge"
     );
-    let force = force_t / t_t / (rho * speed.powi(3));
+    let force = wagner_force_coefficient(run.history(), contact, rho, speed, WINDOW)
+        .expect("the window is covered");
     let dynamic = 0.5 * rho * speed * speed;
-    let (peak_bin, peak_pressure) = bins
-        .iter()
-        .map(|(sum, time)| {
-            if *time > 0.0 {
-                sum / time / dynamic
-            } else {
-                0.0
-            }
-        })
-        .enumerate()
-        .fold(
-            (0, 0.0),
-            |best, (i, cp)| if cp > best.1 { (i, cp) } else { best },
-        );
+    let (peak_pressure, peak_at) = bins.peak(dynamic);
     let (width_slope, width_r2) = linear_fit(&widths);
     Coefficients {
         force,
         peak_pressure,
-        peak_at: (peak_bin as f64 + 0.5) * BIN,
+        peak_at,
         width_slope,
         width_r2,
         wagner_width_slope,
@@ -147,24 +111,10 @@ fn measure(l0: f64) -> Coefficients {
     }
 }
 
-/// Least-squares line through `(t, c)`: slope and R².
-fn linear_fit(points: &[(f64, f64)]) -> (f64, f64) {
-    let n = points.len() as f64;
-    let mean_t = points.iter().map(|p| p.0).sum::<f64>() / n;
-    let mean_c = points.iter().map(|p| p.1).sum::<f64>() / n;
-    let (mut stc, mut stt, mut scc) = (0.0, 0.0, 0.0);
-    for (t, c) in points {
-        stc += (t - mean_t) * (c - mean_c);
-        stt += (t - mean_t).powi(2);
-        scc += (c - mean_c).powi(2);
-    }
-    (stc / stt, stc * stc / (stt * scc))
-}
-
 fn check(l0: f64) {
     let beta = 30f64.to_radians();
-    let wagner_force = PI.powi(3) / 4.0 / beta.tan().powi(2);
-    let wagner_cp = (FRAC_PI_2 / beta.tan()).powi(2);
+    let wagner_force = wagner_force_theory(beta);
+    let wagner_cp = wagner_cp_theory(beta);
     let m = measure(l0);
     let force_ratio = m.force / wagner_force;
     let cp_ratio = m.peak_pressure / wagner_cp;

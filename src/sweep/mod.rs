@@ -1107,3 +1107,75 @@ fn markdown(sweep: &Sweep, scorer: &Scorer, rows: &[Row]) -> String {
     }
     s
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const TEXT: &str = r#"
+base = "cases/dam_break.toml"
+reference = "fine"
+finest = { "solver.l0" = 0.005, "solver.pressure_source" = "mixed" }
+[set]
+"solver.threads" = 1
+[vary]
+"solver.l0" = [0.01, 0.005]
+"solver.pressure_source" = ["density", "mixed"]
+"#;
+
+    #[test]
+    fn the_first_key_varies_slowest_and_finest_names_one_point() {
+        let sweep = Sweep::parse(TEXT, "s.toml", Path::new("/nonexistent")).expect("parses");
+        assert_eq!(sweep.base_source, "cases/dam_break.toml (embedded)");
+        let labels: Vec<Vec<String>> = sweep
+            .points
+            .iter()
+            .map(|p| p.values.iter().map(value_label).collect())
+            .collect();
+        assert_eq!(
+            labels,
+            [
+                ["0.01", "density"],
+                ["0.01", "mixed"],
+                ["0.005", "density"],
+                ["0.005", "mixed"]
+            ]
+        );
+        assert_eq!(sweep.finest, Some(3));
+        assert_eq!(sweep.points[2].case.solver.l0, 0.005);
+        assert_eq!(
+            sweep.assignments(1),
+            [
+                "solver.threads=1",
+                "solver.l0=0.01",
+                "solver.pressure_source=\"mixed\""
+            ]
+        );
+        let command = sweep.command(Path::new("/bin/mps lab"), Path::new("/o"), 1);
+        assert_eq!(
+            command,
+            "'/bin/mps lab' --no-window --quiet --case '/o/base.toml' --out '/o/points/1' \
+             --set 'solver.threads=1' --set 'solver.l0=0.01' --set 'solver.pressure_source=\"mixed\"'"
+        );
+    }
+
+    #[test]
+    fn the_pareto_front_keeps_the_undominated() {
+        let row = |index, wall, error| Row {
+            index,
+            status: "completed".into(),
+            wall: Some(wall),
+            error: Some(error),
+            ..Row::default()
+        };
+        let mut rows = vec![
+            row(0, 1.0, 0.5),
+            row(1, 2.0, 0.2),
+            row(2, 3.0, 0.3),
+            row(3, 4.0, 0.1),
+        ];
+        mark_pareto(&mut rows);
+        let front: Vec<usize> = rows.iter().filter(|r| r.pareto).map(|r| r.index).collect();
+        assert_eq!(front, [0, 1, 3]);
+    }
+}

@@ -1,0 +1,256 @@
+//! `mps-lab sweep`: the in-process run and its resumption, the commands
+//! for running elsewhere and the collection of their folders, and bad
+//! sweep files. Coarse spacings and short end times: seconds in all.
+
+mod common;
+
+use std::path::Path;
+use std::process::Command;
+
+use common::mps_lab;
+
+/// Writes `text` as `dir/name` and returns its path as a string.
+fn write(dir: &Path, name: &str, text: &str) -> String {
+    let path = dir.join(name);
+    std::fs::write(&path, text).expect("write sweep file");
+    path.display().to_string()
+}
+
+/// The data rows of a `sweep.csv` (header checked to start with `k`).
+fn csv_rows(dir: &Path) -> Vec<Vec<String>> {
+    let text = std::fs::read_to_string(dir.join("sweep.csv")).expect("sweep.csv");
+    let mut lines = text.lines();
+    assert!(lines.next().expect("header").starts_with("k,"));
+    lines
+        .map(|l| l.split(',').map(str::to_string).collect())
+        .collect()
+}
+
+fn column(dir: &Path, name: &str) -> usize {
+    let text = std::fs::read_to_string(dir.join("sweep.csv")).expect("sweep.csv");
+    text.lines()
+        .next()
+        .expect("header")
+        .split(',')
+        .position(|c| c == name)
+        .unwrap_or_else(|| panic!("no {name} column"))
+}
+
+/// The three tables exist, one row per point each; the PNG is a PNG.
+fn check_tables(dir: &Path, points: usize) {
+    let rows = csv_rows(dir);
+    assert_eq!(rows.len(), points, "one CSV row per point");
+    let md = std::fs::read_to_string(dir.join("sweep.md")).expect("sweep.md");
+    let table_rows = md
+        .lines()
+        .filter(|l| l.starts_with("| ") && !l.starts_with("| k "))
+        .count();
+    assert_eq!(table_rows, points, "one Markdown row per point:\n{md}");
+    let png = std::fs::read(dir.join("sweep.png")).expect("sweep.png");
+    assert_eq!(&png[..8], b"\x89PNG\r\n\x1a\n", "sweep.png is a PNG");
+}
+
+/// Two coarse dam breaks scored against Martin & Moyce, from a sweep file
+/// beside the repository's cases.
+const DAM_BREAK: &str = r#"
+base = "cases/dam_break.toml"   # not beside this file: the shipped, embedded case
+reference = "martin_moyce"
+
+[set]
+"solver.threads" = 1
+"case.end_time" = 0.17
+"solver.remove_escaped_fluid" = true
+
+[vary]
+"solver.l0" = [0.0095]
+"solver.courant" = [0.2, 0.4]
+"#;
+
+#[test]
+fn a_sweep_runs_in_process_and_a_rerun_skips_finished_points() {
+    let dir = tempfile::tempdir().expect("temp dir");
+    let file = write(dir.path(), "tiny.toml", DAM_BREAK);
+    let out = dir.path().join("out");
+    let out_arg = out.display().to_string();
+    let first = mps_lab(&["sweep", &file, "--out", &out_arg]);
+    let stderr = String::from_utf8_lossy(&first.stderr);
+    assert!(first.status.success(), "sweep failed: {stderr}");
+    check_tables(&out, 2);
+    let rows = csv_rows(&out);
+    let (status, error) = (column(&out, "status"), column(&out, "error"));
+    for row in &rows {
+        assert_eq!(row[status], "completed", "{row:?}");
+        let e: f64 = row[error].parse().expect("an error figure");
+        assert!(e > 0.0 && e < 1.0, "front error {e}");
+    }
+    assert!(
+        rows.iter().any(|r| r[column(&out, "pareto")] == "yes"),
+        "a Pareto point"
+    );
+    for k in 0..2 {
+        assert!(out.join(format!("points/{k}/probes.csv")).is_file());
+    }
+
+    let summary = out.join("points/0/summary.json");
+    let before = std::fs::metadata(&summary)
+        .and_then(|m| m.modified())
+        .expect("mtime");
+    let again = mps_lab(&["sweep", &file, "--out", &out_arg]);
+    let stderr = String::from_utf8_lossy(&again.stderr);
+    assert!(again.status.success(), "rerun failed: {stderr}");
+    assert_eq!(stderr.matches("(earlier run)").count(), 2, "{stderr}");
+    assert!(stderr.contains("0 run now"), "{stderr}");
+    let after = std::fs::metadata(&summary)
+        .and_then(|m| m.modified())
+        .expect("mtime");
+    assert_eq!(before, after, "a finished point is not run again");
+    assert_eq!(csv_rows(&out), rows, "the same table");
+
+    // A point stopped mid-run (no summary) is run again, and only it.
+    std::fs::remove_file(out.join("points/1/summary.json")).expect("remove");
+    let third = mps_lab(&["sweep", &file, "--out", &out_arg]);
+    let stderr = String::from_utf8_lossy(&third.stderr);
+    assert!(
+        stderr.contains("1 run now, 1 from earlier runs"),
+        "{stderr}"
+    );
+}
+
+/// Two short still tanks scored by the hydrostatic deviation probe.
+const HYDROSTATIC: &str = r#"
+base = "still_base.toml"          # beside the sweep file
+reference = "hydrostatic"
+
+[set]
+"solver.threads" = 1
+"solver.l0" = 0.02
+"case.end_time" = 0.3
+
+[vary]
+"solver.max_dt" = [1e-3, 5e-4]
+"#;
+
+#[test]
+fn printed_commands_run_in_parallel_and_are_collected() {
+    let sweeps = tempfile::tempdir().expect("temp dir");
+    let case = std::fs::read_to_string(
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("cases/hydrostatic.toml"),
+    )
+    .expect("case");
+    write(sweeps.path(), "still_base.toml", &case);
+    let file = write(sweeps.path(), "still.toml", HYDROSTATIC);
+    let out = sweeps.path().join("out");
+    let out_arg = out.display().to_string();
+    let printed = mps_lab(&["sweep", &file, "--print-commands", "--out", &out_arg]);
+    assert!(
+        printed.status.success(),
+        "{}",
+        String::from_utf8_lossy(&printed.stderr)
+    );
+    let commands = String::from_utf8(printed.stdout).expect("utf-8");
+    let lines: Vec<&str> = commands.lines().collect();
+    assert_eq!(lines.len(), 2, "one command per point:\n{commands}");
+    assert!(lines[0].starts_with('\''), "a quoted absolute binary path");
+    assert!(lines[0].contains("--no-window") && lines[1].contains("solver.max_dt=0.0005"));
+
+    let mut xargs = Command::new("xargs")
+        .args(["-d", "\n", "-P", "2", "-n", "1", "sh", "-c"])
+        .stdin(std::process::Stdio::piped())
+        .spawn()
+        .expect("xargs runs");
+    use std::io::Write as _;
+    xargs
+        .stdin
+        .take()
+        .expect("stdin")
+        .write_all(commands.as_bytes())
+        .expect("feed commands");
+    assert!(xargs.wait().expect("xargs ends").success());
+
+    let collected = mps_lab(&["sweep", &file, "--collect", &out_arg]);
+    assert!(
+        collected.status.success(),
+        "{}",
+        String::from_utf8_lossy(&collected.stderr)
+    );
+    check_tables(&out, 2);
+    let error = column(&out, "error");
+    for row in csv_rows(&out) {
+        let e: f64 = row[error].parse().expect("an error figure");
+        assert!(e > 0.0 && e < 0.5, "hydrostatic error {e}");
+    }
+}
+
+#[test]
+fn a_fine_sweep_is_scored_against_its_finest_point() {
+    let dir = tempfile::tempdir().expect("temp dir");
+    let file = write(
+        dir.path(),
+        "fine.toml",
+        r#"
+base = "cases/wedge30_constant_velocity.toml"
+reference = "fine"
+finest = { "solver.l0" = 0.015 }
+
+[set]
+"solver.threads" = 1
+"case.end_time" = 0.02
+
+[vary]
+"solver.l0" = [0.02, 0.015]
+"#,
+    );
+    let out = dir.path().join("out");
+    let run = mps_lab(&["sweep", &file, "--out", &out.display().to_string()]);
+    let stderr = String::from_utf8_lossy(&run.stderr);
+    assert!(run.status.success(), "{stderr}");
+    assert!(
+        stderr.contains("[1/2] point 1"),
+        "the finest runs first: {stderr}"
+    );
+    let rows = csv_rows(&out);
+    let error = column(&out, "error");
+    let finest: f64 = rows[1][error].parse().expect("figure");
+    let coarse: f64 = rows[0][error].parse().expect("figure");
+    assert_eq!(finest, 0.0, "the finest point against itself");
+    assert!(coarse > 0.0, "the coarse point differs");
+}
+
+/// A bad sweep file exits 2 with a message naming the file and the key.
+fn refused(text: &str, key: &str) {
+    let dir = tempfile::tempdir().expect("temp dir");
+    let file = write(dir.path(), "bad.toml", text);
+    let out = dir.path().join("out").display().to_string();
+    let result = mps_lab(&["sweep", &file, "--out", &out]);
+    let stderr = String::from_utf8_lossy(&result.stderr);
+    assert_eq!(result.status.code(), Some(2), "{stderr}");
+    assert!(stderr.contains("bad.toml"), "names the file: {stderr}");
+    assert!(stderr.contains(key), "names `{key}`: {stderr}");
+    assert!(!Path::new(&out).exists(), "nothing run");
+}
+
+#[test]
+fn bad_sweep_files_are_refused_naming_the_key() {
+    let head = "base = \"cases/dam_break.toml\"\nreference = \"martin_moyce\"\n";
+    refused(
+        &format!("{head}referense = \"wagner\"\n[vary]\n\"solver.l0\" = [0.01]\n"),
+        "referense",
+    );
+    refused(
+        &format!("{head}[vary]\n\"solver.l00\" = [0.01]\n"),
+        "solver.l00",
+    );
+    refused(&format!("{head}[vary]\n\"solver.l0\" = []\n"), "solver.l0");
+    refused(
+        &format!("{head}[set]\n\"probe.7.x\" = 0.1\n[vary]\n\"solver.l0\" = [0.01]\n"),
+        "probe.7.x",
+    );
+    refused(
+        &format!("{head}[vary]\n\"solver.courant\" = [0.2, -1.0]\n"),
+        "solver.courant",
+    );
+    refused(
+        "base = \"no_such_case.toml\"\nreference = \"wagner\"\n[vary]\n\"solver.l0\" = [0.01]\n",
+        "base",
+    );
+}
