@@ -1125,7 +1125,7 @@ finest = { "solver.l0" = 0.005, "solver.pressure_source" = "mixed" }
 
     #[test]
     fn the_first_key_varies_slowest_and_finest_names_one_point() {
-        let sweep = Sweep::parse(TEXT, "s.toml", Path::new("/nonexistent")).expect("parses");
+        let sweep = Sweep::parse(TEXT, "s.toml", Path::new("no-such-folder")).expect("parses");
         assert_eq!(sweep.base_source, "cases/dam_break.toml (embedded)");
         let labels: Vec<Vec<String>> = sweep
             .points
@@ -1151,11 +1151,17 @@ finest = { "solver.l0" = 0.005, "solver.pressure_source" = "mixed" }
                 "solver.pressure_source=\"mixed\""
             ]
         );
-        let command = sweep.command(Path::new("/bin/mps lab"), Path::new("/o"), 1);
+        let dir = std::env::temp_dir().join("it's");
+        let command = sweep.command(Path::new("bin/mps lab"), &dir, 1);
+        let quoted = |p: PathBuf| format!("'{}'", p.display().to_string().replace('\'', "'\\''"));
         assert_eq!(
             command,
-            "'/bin/mps lab' --no-window --quiet --case '/o/base.toml' --out '/o/points/1' \
-             --set 'solver.threads=1' --set 'solver.l0=0.01' --set 'solver.pressure_source=\"mixed\"'"
+            format!(
+                "'bin/mps lab' --no-window --quiet --case {} --out {} \
+                 --set 'solver.threads=1' --set 'solver.l0=0.01' --set 'solver.pressure_source=\"mixed\"'",
+                quoted(dir.join("base.toml")),
+                quoted(dir.join("points").join("1"))
+            )
         );
     }
 
