@@ -24,7 +24,7 @@ fn writes_probes_csv_and_summary_json() {
     let mut lines = csv.lines();
     assert_eq!(
         lines.next(),
-        Some("t[s],p_bottom[Pa],p_mid[Pa],h_centre[m]")
+        Some("t[s],p_bottom[Pa],p_mid[Pa],h_centre[m],p_dev[Pa]")
     );
     let rows: Vec<Vec<f64>> = lines
         .map(|l| l.split(',').map(|v| v.parse().expect("number")).collect())
