@@ -9,6 +9,8 @@
 //! - [`bench`]: the solver benchmark.
 //! - [`extremes`]: the extremes matrix (stability at the panel's limits).
 //! - [`signal`]: moving means and the noise figure of probe signals.
+//! - [`validation`]: error measures against the references (tests and sweeps).
+//! - [`sweep`]: `mps-lab sweep`: a grid of runs scored against a reference.
 
 pub mod app;
 pub mod bench;
@@ -18,4 +20,6 @@ pub mod extremes;
 pub mod mps;
 pub mod run;
 pub mod signal;
+pub mod sweep;
+pub mod validation;
 pub mod vtk;
