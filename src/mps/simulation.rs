@@ -188,7 +188,7 @@ pub enum SimError {
         /// Simulated time, s.
         time: f64,
     },
-    /// The body came within half a spacing of the tank's wall particles:
+    /// The body came within `0.75 l0` of the tank's wall particles:
     /// bodies and walls do not collide in this model, so the run cannot go
     /// on; a deeper or wider tank (or a lighter body, a lower drop) can.
     #[error(
@@ -697,15 +697,16 @@ impl Simulation {
         Ok(())
     }
 
-    /// Fails if a body particle is within `l0/2` of a wall or dummy wall
+    /// Fails if a body particle is within `0.75 l0` of a wall or dummy wall
     /// particle (neighbour lists of the predicted positions, which reach
-    /// further than that).
+    /// further than that): a needle-like keel can pass between two wall
+    /// particles `l0` apart at `l0/2` from each.
     fn check_body_clearance(&self) -> Result<(), SimError> {
         let Some(body) = &self.body else {
             return Ok(());
         };
         let p = &self.particles;
-        let limit = 0.5 * self.settings.l0;
+        let limit = 0.75 * self.settings.l0;
         for i in body.particle_range() {
             let hit = self.neighbours.of(i).iter().any(|&j| {
                 let j = j as usize;
