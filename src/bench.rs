@@ -11,7 +11,7 @@ use std::time::Duration;
 
 use serde::Serialize;
 
-use crate::case::{ACCURACY_PRESETS, CaseError, CaseFile, build_scene};
+use crate::case::{CaseError, CaseFile, PRESETS, Preset, build_scene};
 use crate::mps::{PhaseTimes, SimError, Simulation};
 use crate::run::{ProbeHistory, Run, RunError};
 
@@ -332,13 +332,12 @@ fn mean_over(h: &ProbeHistory, col: usize, from: f64, to: f64) -> f64 {
     sum / weight
 }
 
-/// Runs `cases/wedge45_drop.toml` at spacing `l0` on 2 threads.
-pub fn run_preset(name: &str, l0: f64) -> Result<PresetResult, BenchError> {
-    let overrides = vec![
-        format!("solver.l0={l0}"),
-        "solver.threads=2".to_string(),
-        format!("case.end_time={ACCURACY_UNTIL}"),
-    ];
+/// Runs `cases/wedge45_drop.toml` with a preset on 2 threads.
+pub fn run_preset(preset: &Preset) -> Result<PresetResult, BenchError> {
+    let mut overrides = preset.overrides();
+    overrides.push("solver.threads=2".to_string());
+    overrides.push(format!("case.end_time={ACCURACY_UNTIL}"));
+    let name = preset.label;
     let file = CaseFile::parse(WEDGE45, "wedge45_drop", &overrides)?;
     let mut run = Run::new(file, "wedge45_drop")?;
     while !run.finished() {
@@ -354,7 +353,7 @@ pub fn run_preset(name: &str, l0: f64) -> Result<PresetResult, BenchError> {
     let ppe = run.ppe_summary();
     Ok(PresetResult {
         preset: name.to_string(),
-        l0,
+        l0: preset.l0,
         particles: run.sim().particles().len(),
         steps: run.sim().steps(),
         wall_per_simulated: run.stepping_time().as_secs_f64() / run.sim().time(),
@@ -388,8 +387,8 @@ pub fn run_accuracy(mut print: impl FnMut(&str)) -> Result<Vec<PresetResult>, Be
         "P1..P5 mean, Pa"
     ));
     let mut results = Vec::new();
-    for (name, l0) in ACCURACY_PRESETS {
-        let r = run_preset(name, l0)?;
+    for preset in &PRESETS {
+        let r = run_preset(preset)?;
         print(&format!(
             "{:<26} {:>6} {:>6} {:>10.1} {:>9.1}/{:<4} {:>7.3} {:>7.3} {:>7.4} {:>7.0} {:>30}",
             r.preset,

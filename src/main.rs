@@ -46,6 +46,11 @@ struct Cli {
     /// Simulated end time, s (overrides `case.end_time`).
     #[arg(long)]
     until: Option<f64>,
+    /// Speed-versus-accuracy preset, applied before `--set`: `live`,
+    /// `balanced`, `paper` or `fine` (l0, Courant number and PPE tolerance;
+    /// docs/benchmarks.md).
+    #[arg(long, value_name = "NAME", value_parser = ["live", "balanced", "paper", "fine"])]
+    preset: Option<String>,
     /// Override a case value: `--set solver.courant=0.1` (repeatable).
     #[arg(long = "set", value_name = "KEY=VALUE")]
     set: Vec<String>,
@@ -60,7 +65,7 @@ struct Cli {
         long,
         value_name = "DIR",
         requires = "no_window",
-        conflicts_with_all = ["case", "set", "until", "out"]
+        conflicts_with_all = ["case", "set", "until", "out", "preset"]
     )]
     resume: Option<PathBuf>,
     /// Write VTK particle snapshots every this many simulated seconds (headless).
@@ -278,7 +283,13 @@ fn load_case(cli: &Cli) -> Result<(CaseFile, String), String> {
         let case = CaseFile::load(&path, &[]).map_err(|e| e.to_string())?;
         return Ok((case, path.display().to_string()));
     }
-    let mut overrides = cli.set.clone();
+    let mut overrides = cli
+        .preset
+        .as_deref()
+        .and_then(mps_lab::case::Preset::named)
+        .map(|p| p.overrides())
+        .unwrap_or_default();
+    overrides.extend(cli.set.iter().cloned());
     if let Some(t) = cli.until {
         overrides.push(format!("case.end_time={t}"));
     }

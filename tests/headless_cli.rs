@@ -258,3 +258,39 @@ fn the_written_case_repeats_the_run_exactly() {
     assert!(probes(&first).lines().count() > 10);
     assert_eq!(probes(&first), probes(&second));
 }
+
+/// `--preset` sets l0, the Courant number and the PPE tolerance before
+/// `--set`; an unknown name is refused with the names allowed.
+#[test]
+fn a_preset_sets_the_solver_before_the_overrides() {
+    let work = tempfile::tempdir().unwrap();
+    let out = work.path().join("live");
+    let output = mps_lab(&[
+        "--no-window",
+        "--quiet",
+        "--preset",
+        "live",
+        "--set",
+        "solver.courant=0.3",
+        "--until",
+        "0.002",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(output.status.success(), "{output:?}");
+    let case = std::fs::read_to_string(out.join("case.toml")).unwrap();
+    assert!(case.contains("l0 = 0.02\n"), "{case}");
+    assert!(
+        case.contains("courant = 0.3\n"),
+        "--set comes after the preset: {case}"
+    );
+    assert!(case.contains("ppe_tolerance = 0.001\n"), "{case}");
+
+    let output = mps_lab(&["--no-window", "--preset", "turbo"]);
+    assert_eq!(output.status.code(), Some(2));
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert!(
+        stderr.contains("turbo") && stderr.contains("live"),
+        "{stderr}"
+    );
+}

@@ -27,7 +27,7 @@ use crate::signal::moving_mean;
 /// Most points drawn per plotted line.
 const PLOT_POINTS: usize = 2000;
 
-pub use crate::case::ACCURACY_PRESETS as PRESETS;
+pub use crate::case::PRESETS;
 
 /// The solver thread's answer to a VTK start: a message to show, or the
 /// error that stopped the snapshots.
@@ -357,36 +357,40 @@ fn run_section(ui: &mut egui::Ui, p: &mut PanelParams, state: &mut PanelState) {
                     .logarithmic(true)
                     .text("speed (sim s / real s)"),
             );
-            let l0_now = p.run.0.case().solver.l0;
+            let solver_now = p.run.0.case().solver;
             let current = PRESETS
                 .iter()
-                .find(|(_, l0)| (l0_now - l0).abs() < 1e-12)
-                .map_or_else(|| format!("custom l0 = {l0_now} m"), |(n, _)| n.to_string());
+                .find(|preset| preset.matches(&solver_now))
+                .map_or_else(
+                    || format!("custom l0 = {} m", solver_now.l0),
+                    |preset| preset.label.to_string(),
+                );
             let mut chosen = None;
             ui.horizontal(|ui| {
                 ui.label("accuracy");
                 egui::ComboBox::from_id_salt("preset")
                     .selected_text(current)
                     .show_ui(ui, |ui| {
-                        for (name, l0) in PRESETS {
-                            let selected = (l0_now - l0).abs() < 1e-12;
-                            if ui.selectable_label(selected, name).clicked() && !selected {
-                                chosen = Some(l0);
+                        for preset in &PRESETS {
+                            let selected = preset.matches(&solver_now);
+                            if ui.selectable_label(selected, preset.label).clicked() && !selected {
+                                chosen = Some(*preset);
                             }
                         }
                     })
                     .response
                     .on_hover_text(
-                        "Changes solver.l0 and resets. Measured on the 45° drop \
-                         (2 cores, `mps-lab --bench-accuracy`): Coarse takes 0.17× the \
-                         Paper preset's wall time and its wedge is 7–27% slower than \
-                         Fine's after impact; Fine takes 10.5–11.5× and moves the wedge's \
-                         speed by 4–6% from Paper's. See the README.",
+                        "Sets solver.l0, solver.courant and solver.ppe_tolerance and resets \
+                         (also `--preset NAME`). What each costs and how far it lies from \
+                         Fine: `mps-lab --bench-accuracy` (docs/benchmarks.md); the trade \
+                         table behind them: docs/trade.md.",
                     );
             });
-            if let Some(l0) = chosen {
+            if let Some(preset) = chosen {
                 let mut case = state.case_with_live(&p.run.0);
-                case.solver.l0 = l0;
+                case.solver.l0 = preset.l0;
+                case.solver.courant = preset.courant;
+                case.solver.ppe_tolerance = preset.ppe_tolerance;
                 load_modified(p, state, case);
             }
         });

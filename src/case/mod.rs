@@ -10,13 +10,79 @@ use serde::{Deserialize, Serialize};
 pub use build::{Scene, build_scene};
 pub use overrides::apply_override;
 
-/// The sandbox's accuracy-versus-speed presets: a name and the spacing
-/// `l0`, m. `mps-lab --bench-accuracy` measures what each costs and how far
-/// its 45° drop lies from the finest one's.
-pub const ACCURACY_PRESETS: [(&str, f64); 3] = [
-    ("Coarse l0 = 0.02 m (fast)", 0.02),
-    ("Paper l0 = 0.01 m", 0.01),
-    ("Fine l0 = 0.005 m (slow)", 0.005),
+/// One of the sandbox's speed-versus-accuracy presets: the spacing, the
+/// Courant number and the pressure-solve tolerance it sets.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Preset {
+    /// `--preset` name.
+    pub name: &'static str,
+    /// Label in the panel.
+    pub label: &'static str,
+    /// `solver.l0`, m.
+    pub l0: f64,
+    /// `solver.courant`.
+    pub courant: f64,
+    /// `solver.ppe_tolerance`.
+    pub ppe_tolerance: f64,
+}
+
+impl Preset {
+    /// The `--set` overrides the preset stands for.
+    pub fn overrides(&self) -> Vec<String> {
+        vec![
+            format!("solver.l0={}", self.l0),
+            format!("solver.courant={}", self.courant),
+            format!("solver.ppe_tolerance={:e}", self.ppe_tolerance),
+        ]
+    }
+
+    /// Whether `solver` is set as this preset sets it.
+    pub fn matches(&self, solver: &crate::mps::SolverSettings) -> bool {
+        (solver.l0 - self.l0).abs() < 1e-12
+            && (solver.courant - self.courant).abs() < 1e-12
+            && (solver.ppe_tolerance / self.ppe_tolerance - 1.0).abs() < 1e-9
+    }
+
+    /// The preset called `name`.
+    pub fn named(name: &str) -> Option<&'static Preset> {
+        PRESETS.iter().find(|p| p.name == name)
+    }
+}
+
+/// The sandbox's presets, fastest first (`--preset NAME`, the panel's
+/// accuracy box). Chosen from the trade table (`docs/trade.md`): on the dam
+/// break and the 30° wedge the PPE tolerance moved the cost, not the
+/// answer, and Courant 0.4 cost least at the coarse spacing with the same
+/// error as 0.2. `mps-lab --bench-accuracy` measures each on the 45° drop.
+pub const PRESETS: [Preset; 4] = [
+    Preset {
+        name: "live",
+        label: "Live: l0 = 0.02 m, Courant 0.4, tolerance 1e-3",
+        l0: 0.02,
+        courant: 0.4,
+        ppe_tolerance: 1e-3,
+    },
+    Preset {
+        name: "balanced",
+        label: "Balanced: l0 = 0.015 m, Courant 0.2, tolerance 1e-3",
+        l0: 0.015,
+        courant: 0.2,
+        ppe_tolerance: 1e-3,
+    },
+    Preset {
+        name: "paper",
+        label: "Paper: l0 = 0.01 m, Courant 0.2, tolerance 1e-6",
+        l0: 0.01,
+        courant: 0.2,
+        ppe_tolerance: 1e-6,
+    },
+    Preset {
+        name: "fine",
+        label: "Fine: l0 = 0.005 m, Courant 0.2, tolerance 1e-6 (slow)",
+        l0: 0.005,
+        courant: 0.2,
+        ppe_tolerance: 1e-6,
+    },
 ];
 
 /// Most cells of the tank's `l0` lattice a case may have (about as many
