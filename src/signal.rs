@@ -67,9 +67,27 @@ pub struct NoiseFigure {
     pub smoothed_min: f64,
 }
 
+/// Median spacing of the sample times, s.
+fn median_interval(times: &[f64]) -> Option<f64> {
+    let mut steps: Vec<f64> = times.windows(2).map(|w| w[1] - w[0]).collect();
+    if steps.is_empty() {
+        return None;
+    }
+    let mid = steps.len() / 2;
+    let (_, median, _) = steps.select_nth_unstable_by(mid, f64::total_cmp);
+    Some(*median)
+}
+
 /// The noise figure of `(times, values)` with a centred moving mean of
-/// `width` s (see [`moving_mean`]); all zero for an empty record.
+/// `width` s (see [`moving_mean`]); all zero for an empty record. A window
+/// under 1.5 median sample intervals would hold the sample alone and read
+/// no noise at all: it is widened to two intervals (a sample and its two
+/// neighbours), and `window` says so.
 pub fn noise_figure(times: &[f64], values: &[f64], width: f64) -> NoiseFigure {
+    let width = match median_interval(times) {
+        Some(dt) if width < 1.5 * dt => 2.0 * dt,
+        _ => width,
+    };
     let smoothed = moving_mean(times, values, width);
     if smoothed.is_empty() {
         return NoiseFigure {
@@ -101,6 +119,22 @@ pub fn noise_figure(times: &[f64], values: &[f64], width: f64) -> NoiseFigure {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_window_narrower_than_the_steps_is_widened_to_see_the_noise() {
+        // Samples 2 ms apart wiggling ±1 step to step: a 2 ms window holds
+        // each sample alone and would read no noise.
+        let times: Vec<f64> = (0..200).map(|k| k as f64 * 2e-3).collect();
+        let values: Vec<f64> = (0..200)
+            .map(|k| if k % 2 == 0 { 1.0 } else { -1.0 })
+            .collect();
+        let figure = noise_figure(&times, &values, 2e-3);
+        assert!((figure.window - 4e-3).abs() < 1e-12, "{}", figure.window);
+        assert!(figure.noise > 0.5, "{}", figure.noise);
+        // A window of two steps or more is kept as given.
+        let fine: Vec<f64> = (0..200).map(|k| k as f64 * 1e-3).collect();
+        assert_eq!(noise_figure(&fine, &values, 2e-3).window, 2e-3);
+    }
 
     #[test]
     fn moving_mean_keeps_a_line_and_removes_a_fast_wiggle() {

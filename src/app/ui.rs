@@ -380,7 +380,7 @@ fn run_section(ui: &mut egui::Ui, p: &mut PanelParams, state: &mut PanelState) {
                     })
                     .response
                     .on_hover_text(
-                        "Sets solver.l0, solver.courant and solver.ppe_tolerance and resets \
+                        "Sets solver.l0, courant, ppe_tolerance and max_dt and resets \
                          (also `--preset NAME`). What each costs and how far it lies from \
                          Fine: `mps-lab --bench-accuracy` (docs/benchmarks.md); the trade \
                          table behind them: docs/trade.md.",
@@ -391,6 +391,7 @@ fn run_section(ui: &mut egui::Ui, p: &mut PanelParams, state: &mut PanelState) {
                 case.solver.l0 = preset.l0;
                 case.solver.courant = preset.courant;
                 case.solver.ppe_tolerance = preset.ppe_tolerance;
+                case.solver.max_dt = preset.max_dt;
                 load_modified(p, state, case);
             }
         });

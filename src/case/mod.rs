@@ -11,7 +11,8 @@ pub use build::{Scene, build_scene};
 pub use overrides::apply_override;
 
 /// One of the sandbox's speed-versus-accuracy presets: the spacing, the
-/// Courant number and the pressure-solve tolerance it sets.
+/// Courant number, the pressure-solve tolerance and the largest time step
+/// it sets.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Preset {
     /// `--preset` name.
@@ -24,6 +25,8 @@ pub struct Preset {
     pub courant: f64,
     /// `solver.ppe_tolerance`.
     pub ppe_tolerance: f64,
+    /// `solver.max_dt`, s.
+    pub max_dt: f64,
 }
 
 impl Preset {
@@ -33,6 +36,7 @@ impl Preset {
             format!("solver.l0={}", self.l0),
             format!("solver.courant={}", self.courant),
             format!("solver.ppe_tolerance={:e}", self.ppe_tolerance),
+            format!("solver.max_dt={:e}", self.max_dt),
         ]
     }
 
@@ -41,6 +45,7 @@ impl Preset {
         (solver.l0 - self.l0).abs() < 1e-12
             && (solver.courant - self.courant).abs() < 1e-12
             && (solver.ppe_tolerance / self.ppe_tolerance - 1.0).abs() < 1e-9
+            && (solver.max_dt / self.max_dt - 1.0).abs() < 1e-9
     }
 
     /// The preset called `name`.
@@ -53,14 +58,17 @@ impl Preset {
 /// accuracy box). Chosen from the trade table (`docs/trade.md`): on the dam
 /// break and the 30° wedge the PPE tolerance moved the cost, not the
 /// answer, and Courant 0.4 cost least at the coarse spacing with the same
-/// error as 0.2. `mps-lab --bench-accuracy` measures each on the 45° drop.
+/// error as 0.2 (those sweeps ran with `max_dt` = 2 ms, which Live takes;
+/// at 1 ms the cap, not the Courant number, sets its step). `mps-lab
+/// --bench-accuracy` measures each on the 45° drop.
 pub const PRESETS: [Preset; 4] = [
     Preset {
         name: "live",
-        label: "Live: l0 = 0.02 m, Courant 0.4, tolerance 1e-3",
+        label: "Live: l0 = 0.02 m, Courant 0.4, tolerance 1e-3, Δt ≤ 2 ms",
         l0: 0.02,
         courant: 0.4,
         ppe_tolerance: 1e-3,
+        max_dt: 2e-3,
     },
     Preset {
         name: "balanced",
@@ -68,6 +76,7 @@ pub const PRESETS: [Preset; 4] = [
         l0: 0.015,
         courant: 0.2,
         ppe_tolerance: 1e-3,
+        max_dt: 1e-3,
     },
     Preset {
         name: "paper",
@@ -75,6 +84,7 @@ pub const PRESETS: [Preset; 4] = [
         l0: 0.01,
         courant: 0.2,
         ppe_tolerance: 1e-6,
+        max_dt: 1e-3,
     },
     Preset {
         name: "fine",
@@ -82,6 +92,7 @@ pub const PRESETS: [Preset; 4] = [
         l0: 0.005,
         courant: 0.2,
         ppe_tolerance: 1e-6,
+        max_dt: 1e-3,
     },
 ];
 
