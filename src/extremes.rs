@@ -112,13 +112,12 @@ pub fn design(at_least: usize) -> Vec<Cell> {
         L0.len(),
         COURANT.len(),
     ];
-    let pair_index = |a: usize, la: usize, b: usize, lb: usize| (a, la, b, lb);
     let mut uncovered = std::collections::BTreeSet::new();
     for a in 0..5 {
         for b in a + 1..5 {
             for la in 0..sizes[a] {
                 for lb in 0..sizes[b] {
-                    uncovered.insert(pair_index(a, la, b, lb));
+                    uncovered.insert((a, la, b, lb));
                 }
             }
         }
@@ -128,7 +127,7 @@ pub fn design(at_least: usize) -> Vec<Cell> {
         let mut out = Vec::with_capacity(10);
         for a in 0..5 {
             for b in a + 1..5 {
-                out.push(pair_index(a, l[a], b, l[b]));
+                out.push((a, l[a], b, l[b]));
             }
         }
         out

@@ -239,13 +239,10 @@ impl CsvSink {
     fn append(&mut self, row: &[f64]) -> std::io::Result<()> {
         let mut line = Vec::with_capacity(16 * row.len());
         write_row(&mut line, row)?;
-        match self.out.write_all(&line).and_then(|_| self.out.flush()) {
-            Ok(()) => {
-                self.complete += line.len() as u64;
-                Ok(())
-            }
-            Err(e) => Err(e),
-        }
+        self.out.write_all(&line)?;
+        self.out.flush()?;
+        self.complete += line.len() as u64;
+        Ok(())
     }
 
     /// Drops whatever is buffered and cuts the file back to its whole rows.
@@ -577,11 +574,6 @@ impl Run {
     pub fn checkpoint_to(&mut self, path: &Path, interval: f64) {
         self.checkpoint = Some((path.to_path_buf(), interval));
         self.next_checkpoint_time = self.sim.time() + interval;
-    }
-
-    /// The checkpoint interval, s, if checkpoints are being written.
-    pub fn checkpoint_interval(&self) -> Option<f64> {
-        self.checkpoint.as_ref().map(|c| c.1)
     }
 
     fn case_key(&self) -> String {

@@ -86,6 +86,28 @@ pub struct Particles {
 }
 
 impl Particles {
+    /// Becomes a copy of `other`, reusing this one's arrays (no allocation
+    /// once they are large enough, unlike the derived `clone_from`).
+    pub fn copy_from(&mut self, other: &Particles) {
+        // Destructured, so that a new array cannot be forgotten here.
+        let Particles {
+            kind,
+            position,
+            velocity,
+            pressure,
+            solved_pressure,
+            number_density,
+            condition,
+        } = other;
+        self.kind.clone_from(kind);
+        self.position.clone_from(position);
+        self.velocity.clone_from(velocity);
+        self.pressure.clone_from(pressure);
+        self.solved_pressure.clone_from(solved_pressure);
+        self.number_density.clone_from(number_density);
+        self.condition.clone_from(condition);
+    }
+
     /// Appends one particle at rest.
     pub fn push(&mut self, kind: ParticleKind, position: DVec2) {
         self.kind.push(kind);

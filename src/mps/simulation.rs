@@ -260,11 +260,42 @@ pub struct SimulationState {
     body_energy: Option<BodyEnergy>,
 }
 
+/// What of a rigid body changes in a step.
+#[derive(Clone, Copy, Debug)]
+struct BodyState {
+    first_particle: usize,
+    keel: DVec2,
+    velocity: f64,
+    acceleration: f64,
+    fluid_force: DVec2,
+}
+
+impl BodyState {
+    fn of(body: &RigidBody) -> Self {
+        Self {
+            first_particle: body.first_particle,
+            keel: body.keel,
+            velocity: body.velocity,
+            acceleration: body.acceleration,
+            fluid_force: body.fluid_force,
+        }
+    }
+
+    fn put_into(self, body: &mut RigidBody) {
+        body.first_particle = self.first_particle;
+        body.keel = self.keel;
+        body.velocity = self.velocity;
+        body.acceleration = self.acceleration;
+        body.fluid_force = self.fluid_force;
+    }
+}
+
 /// The state a step starts from, kept to redo a failed step.
 #[derive(Clone, Debug, Default)]
 struct StepStart {
     particles: Particles,
-    body: Option<RigidBody>,
+    /// The body's moving part (its shape never changes).
+    body: Option<BodyState>,
     time: f64,
     steps: u64,
     removed_fluid: usize,
@@ -597,8 +628,10 @@ impl Simulation {
     }
 
     fn save_start(&mut self) {
-        self.start.particles.clone_from(&self.particles);
-        self.start.body.clone_from(&self.body);
+        // Every step: copied into the arrays kept from the last one, and of
+        // the body only what moves.
+        self.start.particles.copy_from(&self.particles);
+        self.start.body = self.body.as_ref().map(BodyState::of);
         self.start.time = self.time;
         self.start.steps = self.steps;
         self.start.removed_fluid = self.removed_fluid;
@@ -606,8 +639,10 @@ impl Simulation {
     }
 
     fn restore_start(&mut self) {
-        self.particles.clone_from(&self.start.particles);
-        self.body.clone_from(&self.start.body);
+        self.particles.copy_from(&self.start.particles);
+        if let (Some(body), Some(state)) = (&mut self.body, self.start.body) {
+            state.put_into(body);
+        }
         self.time = self.start.time;
         self.steps = self.start.steps;
         self.removed_fluid = self.start.removed_fluid;
@@ -652,7 +687,8 @@ impl Simulation {
 
     /// The largest speed at the saved step start.
     fn start_max_speed(&self) -> f64 {
-        max_speed(&self.start.particles, self.start.body.as_ref())
+        let fluid = max_speed(&self.start.particles, None);
+        fluid.max(self.start.body.map_or(0.0, |b| b.velocity.abs()))
     }
 
     /// Fails if a fluid particle moved more than the plausible distance
