@@ -41,6 +41,10 @@ pub struct EquationInput<'a> {
     pub number_density: &'a [f64],
     /// The last solve's own pressures, Pa (the warm start).
     pub solved_pressure: &'a [f64],
+    /// The pressures the last step moved the particles with (`P^n`,
+    /// clamped where the settings clamp), Pa: the compressibility term's
+    /// memory for the rate-form sources.
+    pub previous_pressure: &'a [f64],
     /// Neighbours at the largest radius.
     pub neighbours: &'a NeighbourList,
     /// Particle indices in the neighbour grid's cell order.
@@ -126,6 +130,38 @@ pub fn source_term(i: usize, input: &EquationInput) -> f64 {
     }
 }
 
+/// The compressibility term of an artificial sound speed `c`, as
+/// `(s, m)`: `s P_i` on the diagonal and `m P_i^n` on the right-hand
+/// side, with `k = 1/(c² Δt²)`.
+///
+/// Each source gets the form its own continuity statement implies.
+/// - The density source states `n^{n+1} = n0`; made compressible, the
+///   target becomes `n0 (1 + P/(ρc²))` (the equation of state
+///   `ρ - ρ0 = P/c²`), so with the relaxation `r` the term is
+///   `r k P_i` with no memory: `s = r k`, `m = 0`.
+/// - The velocity-divergence (and higher-order `Dn/Dt`) source states
+///   `∇·u^{n+1} = 0`; made compressible it is
+///   `(P^{n+1} - P^n)/(ρc²Δt) = -∇·u^{n+1}`, whose discrete form adds
+///   `k (P_i - P_i^n)`: `s = k`, `m = k`. Without `P^n` the term would pull
+///   the pressure towards 0 every step instead of towards its last value.
+/// - The mixed source weighs the two by `1-γ` and `γ`.
+///
+/// `c = 0` is incompressible.
+pub fn compressibility(settings: &SolverSettings, dt: f64) -> (f64, f64) {
+    if settings.sound_speed <= 0.0 {
+        return (0.0, 0.0);
+    }
+    let k = 1.0 / (settings.sound_speed * dt).powi(2);
+    match settings.pressure_source {
+        PressureSource::Density => (settings.source_relaxation * k, 0.0),
+        PressureSource::HigherOrder => (k, k),
+        PressureSource::Mixed => {
+            let gamma = settings.mixed_source_weight;
+            (k, (1.0 - gamma) * k)
+        }
+    }
+}
+
 /// Numbers the unknowns (interior particles, in cell order, then put in
 /// the preconditioner's block order for at most `max_blocks` blocks) and
 /// assembles the matrix, the right-hand side and the warm start.
@@ -151,11 +187,7 @@ pub fn assemble(input: &EquationInput, max_blocks: usize, eq: &mut PressureEquat
         }
     }
     let rows = rows as usize;
-    let diagonal_shift = if input.settings.sound_speed > 0.0 {
-        1.0 / (input.settings.sound_speed * input.dt).powi(2)
-    } else {
-        0.0
-    };
+    let (diagonal_shift, memory) = compressibility(input.settings, input.dt);
     let cell_rows: Vec<u32> = input
         .cell_order
         .iter()
@@ -301,7 +333,7 @@ pub fn assemble(input: &EquationInput, max_blocks: usize, eq: &mut PressureEquat
                 cols[k] = row;
             }
             vals[*diag_pos] = diag;
-            *b = -source_term(i, input);
+            *b = -source_term(i, input) + memory * input.previous_pressure[i];
         });
     // Convert each row's local diagonal position into a global one.
     for (r, d) in m.diagonal.iter_mut().enumerate() {
@@ -383,6 +415,7 @@ mod tests {
             conditions: &b.conditions,
             number_density: &b.number_density,
             solved_pressure: &b.solved,
+            previous_pressure: &b.solved,
             neighbours: &b.list,
             cell_order: &b.cell_order,
             constants: &b.constants,
@@ -558,8 +591,56 @@ mod tests {
         }
     }
 
-    /// The sound speed adds exactly `1/(c Δt)²` to every diagonal entry
-    /// and nothing elsewhere.
+    /// The rate-form sources remember the last pressure: with the mixed
+    /// source the right-hand side gains `(1-γ) P_i^n/(c²Δt²)` and the
+    /// diagonal the full `1/(c²Δt²)`; the density source's equation of
+    /// state has no memory.
+    #[test]
+    fn the_rate_form_remembers_the_last_pressure() {
+        let b = block(0.01);
+        let mixed = |c: f64| SolverSettings {
+            pressure_source: PressureSource::Mixed,
+            sound_speed: c,
+            ..SolverSettings::default()
+        };
+        let previous: Vec<f64> = (0..b.positions.len()).map(|i| 100.0 + i as f64).collect();
+        let (mut a, mut c) = (PressureEquation::default(), PressureEquation::default());
+        assemble(&input(&b, &mixed(0.0)), 1, &mut a);
+        let k = 1.0 / (20.0f64 * 1e-3).powi(2);
+        let compressible = mixed(20.0);
+        {
+            let mut inp = input(&b, &compressible);
+            inp.previous_pressure = &previous;
+            assemble(&inp, 1, &mut c);
+        }
+        assert_eq!(compressibility(&mixed(20.0), 1e-3), (k, 0.99 * k));
+        let mut rows = 0;
+        for (i, &row) in c.unknown_of.iter().enumerate() {
+            if row == NOT_UNKNOWN {
+                continue;
+            }
+            let r = row as usize;
+            let expected = a.rhs[r] + 0.99 * k * previous[i];
+            assert!(
+                (c.rhs[r] - expected).abs() <= 1e-9 * expected.abs(),
+                "row {r}"
+            );
+            let d = c.matrix.diagonal[r];
+            let expected = a.matrix.values[a.matrix.diagonal[r]] + k;
+            assert!((c.matrix.values[d] - expected).abs() <= 1e-12 * expected);
+            rows += 1;
+        }
+        assert!(rows > 100);
+        // The density source: `r k` on the diagonal, nothing remembered.
+        let density = SolverSettings {
+            sound_speed: 20.0,
+            ..SolverSettings::default()
+        };
+        assert_eq!(compressibility(&density, 1e-3), (0.2 * k, 0.0));
+    }
+
+    /// The sound speed adds exactly `r/(c Δt)²` to every diagonal entry
+    /// (the density source) and nothing elsewhere.
     #[test]
     fn the_sound_speed_shifts_the_diagonal_only() {
         let b = block(0.01);
@@ -574,7 +655,8 @@ mod tests {
         let (mut a, mut c) = (PressureEquation::default(), PressureEquation::default());
         assemble(&input(&b, &incompressible), 1, &mut a);
         assemble(&input(&b, &compressible), 1, &mut c);
-        let shift = 1.0 / (20.0f64 * 1e-3).powi(2);
+        // The density source: the relaxation r = 0.2 scales the term too.
+        let shift = 0.2 / (20.0f64 * 1e-3).powi(2);
         assert_eq!(a.matrix.columns, c.matrix.columns);
         for (k, (x, y)) in a.matrix.values.iter().zip(&c.matrix.values).enumerate() {
             let expected = if a.matrix.diagonal.contains(&k) {

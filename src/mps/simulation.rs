@@ -874,6 +874,7 @@ impl Simulation {
             conditions: &p.condition,
             number_density: &p.number_density,
             solved_pressure: &p.solved_pressure,
+            previous_pressure: &p.pressure,
             neighbours: &self.neighbours,
             cell_order: self.grid.sorted(),
             constants: &self.constants,
