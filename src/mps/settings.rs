@@ -142,6 +142,9 @@ pub struct SolverSettings {
     /// particle moving more than `max_step_displacement` in one step) is
     /// redone from its start with half the time step, at most this many
     /// times, before the run fails; 0: the first failure ends the run.
+    /// The time step never goes below `2^-max_retries` of the Courant
+    /// step, across steps too (a step after a retry starts where the last
+    /// left off and grows back by a quarter per good step).
     pub max_retries: usize,
     /// Largest plausible displacement of a fluid particle in one step, in
     /// units of `l0`; a larger one fails the step (see `max_retries`).

@@ -655,6 +655,13 @@ impl Simulation {
         self.save_start();
         let mut scale = self.dt_scale;
         let mut retries = 0;
+        // The time step never shrinks below the one a full ladder of
+        // retries reaches from the full step: each retry halves it, and a
+        // good step only grows it back by a quarter, so without this floor
+        // a particle flying out of the domain (free flight: no shorter step
+        // stops it) was chased in ever smaller steps, a Zeno crawl at
+        // Δt = 1e-16 s, instead of failing.
+        let floor = 0.5f64.powi(max_retries as i32);
         loop {
             match self.step_inner(scale) {
                 Ok(mut stats) => {
@@ -666,7 +673,7 @@ impl Simulation {
                 Err(cause) => {
                     let last_dt = self.dt_for_speed(self.start_max_speed()) * scale;
                     self.restore_start();
-                    if retries == max_retries || !cause.retryable() {
+                    if retries == max_retries || scale * 0.5 < floor || !cause.retryable() {
                         self.retries += retries;
                         return Err(if retries == 0 {
                             cause
