@@ -83,13 +83,13 @@ pub struct SolverSettings {
     pub source_relaxation: f64,
     /// Laplacian model of the pressure equation.
     pub laplacian: LaplacianModel,
-    /// Sound speed c, m/s, of the compressibility term `P_i/(c² Δt²)` on
-    /// the pressure equation's diagonal (compressibility `κ = 1/(ρ c²)`);
-    /// 0: incompressible. Water's 1490.7 m/s (Koshizuka's sample code's
-    /// κ = 0.45e-9 1/Pa at 1000 kg/m³) is about 4e-5 of the diagonal at
-    /// Δt = 1 ms and does nothing; an artificial sound speed of some 10-30
-    /// m/s makes the equation act like an equation of state for density
-    /// errors faster than `l0/c`.
+    /// Sound speed c, m/s, of the compressibility term (compressibility
+    /// `κ = 1/(ρ c²)`), in the form each source implies
+    /// (`pressure_equation::compressibility`); 0: incompressible. Water's
+    /// 1490.7 m/s (Koshizuka's sample code's κ = 0.45e-9 1/Pa at 1000
+    /// kg/m³) is about 4e-5 of the diagonal at Δt = 1 ms and does nothing;
+    /// an artificial 20-30 m/s spreads a newly wetted particle's kick over
+    /// `l0/c` (the wedge cases use 20).
     pub sound_speed: f64,
     /// Free-surface detection.
     pub surface_detection: SurfaceDetection,
