@@ -14,6 +14,7 @@ use serde::Serialize;
 use crate::case::{CaseError, CaseFile, PRESETS, Preset, build_scene};
 use crate::mps::{PhaseTimes, SimError, Simulation};
 use crate::run::{ProbeHistory, Run, RunError};
+use crate::signal;
 
 /// One benchmark scene.
 #[derive(Clone, Debug)]
@@ -274,7 +275,7 @@ pub fn run_all(mut print: impl FnMut(&str)) -> Result<BenchReport, BenchError> {
 
 /// Simulated time each accuracy preset runs: the fall (impact at 0.101 s)
 /// and 0.2 s of the impact.
-pub const ACCURACY_UNTIL: f64 = 0.3;
+pub const ACCURACY_UNTIL: f64 = 0.5;
 
 /// One accuracy preset on the 45° drop, 0 to [`ACCURACY_UNTIL`] s, 2 threads.
 #[derive(Clone, Debug, Serialize)]
@@ -303,6 +304,14 @@ pub struct PresetResult {
     pub mean_force: f64,
     /// Mean pressure at P1..P5 over 0.12..0.22 s, Pa.
     pub mean_pressure: [f64; 5],
+    /// Speed at which the keel crossed the still water, m/s.
+    pub impact_speed: f64,
+    /// Mean vertical fluid force from impact to the end, N/m.
+    pub mean_force_after_impact: f64,
+    /// Largest value of each probe's moving mean (`output.noise_window`), Pa.
+    pub smoothed_peak: [f64; 5],
+    /// Each probe's noise figure (RMS of raw minus the moving mean), Pa.
+    pub noise: [f64; 5],
 }
 
 /// Linear interpolation of column `col` at time `t`.
@@ -351,6 +360,14 @@ pub fn run_preset(preset: &Preset) -> Result<PresetResult, BenchError> {
     let (v, y, f) = (col("wedge_v"), col("wedge_y"), col("wedge_fy"));
     let end = h.rows.last().expect("rows")[0];
     let ppe = run.ppe_summary();
+    let summary = run.summary("completed");
+    let impact = summary.wedge.as_ref().and_then(|w| w.impact_time);
+    let times: Vec<f64> = h.rows.iter().map(|r| r[0]).collect();
+    let figure = |k: usize| {
+        let c = col(&format!("P{k}["));
+        let values: Vec<f64> = h.rows.iter().map(|r| r[c]).collect();
+        signal::noise_figure(&times, &values, run.case().output.noise_window)
+    };
     Ok(PresetResult {
         preset: name.to_string(),
         l0: preset.l0,
@@ -364,6 +381,14 @@ pub fn run_preset(preset: &Preset) -> Result<PresetResult, BenchError> {
         depth: run.water_level() - value_at(h, y, end),
         mean_force: mean_over(h, f, 0.15, 0.25),
         mean_pressure: [1, 2, 3, 4, 5].map(|k| mean_over(h, col(&format!("P{k}[")), 0.12, 0.22)),
+        impact_speed: summary
+            .wedge
+            .as_ref()
+            .and_then(|w| w.impact_velocity)
+            .unwrap_or(f64::NAN),
+        mean_force_after_impact: impact.map_or(f64::NAN, |t| mean_over(h, f, t, end)),
+        smoothed_peak: [1, 2, 3, 4, 5].map(|k| figure(k).smoothed_max),
+        noise: [1, 2, 3, 4, 5].map(|k| figure(k).noise),
     })
 }
 
@@ -427,6 +452,29 @@ pub fn run_accuracy(mut print: impl FnMut(&str)) -> Result<Vec<PresetResult>, Be
                 .map(|k| pct(r.mean_pressure[k], fine.mean_pressure[k]))
                 .collect::<Vec<_>>()
                 .join(" ")
+        ));
+    }
+    print(
+        "impact speed, mean force after impact, P1..P5 smoothed peaks (noise), against the finest:",
+    );
+    for r in &results {
+        let q = 0.5 * 1000.0 * r.impact_speed * r.impact_speed;
+        print(&format!(
+            "{:<10} impact {:.3} m/s ({})  force {:.0} N/m ({})  peaks {}",
+            r.preset.split(':').next().unwrap_or(&r.preset),
+            r.impact_speed,
+            pct(r.impact_speed, fine.impact_speed),
+            r.mean_force_after_impact,
+            pct(r.mean_force_after_impact, fine.mean_force_after_impact),
+            (0..5)
+                .map(|k| format!(
+                    "{:.0} Pa ({}; noise {:.2} q)",
+                    r.smoothed_peak[k],
+                    pct(r.smoothed_peak[k], fine.smoothed_peak[k]),
+                    r.noise[k] / q
+                ))
+                .collect::<Vec<_>>()
+                .join(", ")
         ));
     }
     Ok(results)

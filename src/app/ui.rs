@@ -373,7 +373,12 @@ fn run_section(ui: &mut egui::Ui, p: &mut PanelParams, state: &mut PanelState) {
                     .show_ui(ui, |ui| {
                         for preset in &PRESETS {
                             let selected = preset.matches(&solver_now);
-                            if ui.selectable_label(selected, preset.label).clicked() && !selected {
+                            if ui
+                                .selectable_label(selected, preset.label)
+                                .on_hover_text(preset.measured)
+                                .clicked()
+                                && !selected
+                            {
                                 chosen = Some(*preset);
                             }
                         }

@@ -19,6 +19,10 @@ pub struct Preset {
     pub name: &'static str,
     /// Label in the panel.
     pub label: &'static str,
+    /// What `mps-lab --bench-accuracy` measured for it on the 45° drop to
+    /// 0.5 s (2 threads, the 2-core machine of docs/benchmarks.md): real-time
+    /// factor, and the mean force and smoothed probe peaks against Fine.
+    pub measured: &'static str,
     /// `solver.l0`, m.
     pub l0: f64,
     /// `solver.courant`.
@@ -65,6 +69,7 @@ pub const PRESETS: [Preset; 4] = [
     Preset {
         name: "live",
         label: "Live: l0 = 0.02 m, Courant 0.4, tolerance 1e-3, Δt ≤ 2 ms",
+        measured: "0.67× real time; force +1% of Fine, P1..P5 peaks -11..-43%",
         l0: 0.02,
         courant: 0.4,
         ppe_tolerance: 1e-3,
@@ -73,6 +78,7 @@ pub const PRESETS: [Preset; 4] = [
     Preset {
         name: "balanced",
         label: "Balanced: l0 = 0.015 m, Courant 0.2, tolerance 1e-3",
+        measured: "0.23× real time; force +3% of Fine, P1..P5 peaks -24..+20%",
         l0: 0.015,
         courant: 0.2,
         ppe_tolerance: 1e-3,
@@ -81,6 +87,7 @@ pub const PRESETS: [Preset; 4] = [
     Preset {
         name: "paper",
         label: "Paper: l0 = 0.01 m, Courant 0.2, tolerance 1e-6",
+        measured: "0.09× real time; force +1% of Fine, P1..P5 peaks -19..-3%",
         l0: 0.01,
         courant: 0.2,
         ppe_tolerance: 1e-6,
@@ -89,6 +96,7 @@ pub const PRESETS: [Preset; 4] = [
     Preset {
         name: "fine",
         label: "Fine: l0 = 0.005 m, Courant 0.2, tolerance 1e-6 (slow)",
+        measured: "0.010× real time; the reference the others are measured against",
         l0: 0.005,
         courant: 0.2,
         ppe_tolerance: 1e-6,
