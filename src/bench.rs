@@ -274,7 +274,7 @@ pub fn run_all(mut print: impl FnMut(&str)) -> Result<BenchReport, BenchError> {
 }
 
 /// Simulated time each accuracy preset runs: the fall (impact at 0.101 s)
-/// and 0.2 s of the impact.
+/// and 0.4 s after it (the span the Live preset's real-time target names).
 pub const ACCURACY_UNTIL: f64 = 0.5;
 
 /// One accuracy preset on the 45° drop, 0 to [`ACCURACY_UNTIL`] s, 2 threads.
@@ -312,6 +312,8 @@ pub struct PresetResult {
     pub smoothed_peak: [f64; 5],
     /// Each probe's noise figure (RMS of raw minus the moving mean), Pa.
     pub noise: [f64; 5],
+    /// `½ρV²` at the impact speed, Pa: the scale the noise is quoted in.
+    pub pressure_scale: f64,
 }
 
 /// Linear interpolation of column `col` at time `t`.
@@ -362,6 +364,11 @@ pub fn run_preset(preset: &Preset) -> Result<PresetResult, BenchError> {
     let ppe = run.ppe_summary();
     let summary = run.summary("completed");
     let impact = summary.wedge.as_ref().and_then(|w| w.impact_time);
+    let impact_speed = summary
+        .wedge
+        .as_ref()
+        .and_then(|w| w.impact_velocity)
+        .unwrap_or(f64::NAN);
     let times: Vec<f64> = h.rows.iter().map(|r| r[0]).collect();
     let figure = |k: usize| {
         let c = col(&format!("P{k}["));
@@ -381,14 +388,11 @@ pub fn run_preset(preset: &Preset) -> Result<PresetResult, BenchError> {
         depth: run.water_level() - value_at(h, y, end),
         mean_force: mean_over(h, f, 0.15, 0.25),
         mean_pressure: [1, 2, 3, 4, 5].map(|k| mean_over(h, col(&format!("P{k}[")), 0.12, 0.22)),
-        impact_speed: summary
-            .wedge
-            .as_ref()
-            .and_then(|w| w.impact_velocity)
-            .unwrap_or(f64::NAN),
+        impact_speed,
         mean_force_after_impact: impact.map_or(f64::NAN, |t| mean_over(h, f, t, end)),
         smoothed_peak: [1, 2, 3, 4, 5].map(|k| figure(k).smoothed_max),
         noise: [1, 2, 3, 4, 5].map(|k| figure(k).noise),
+        pressure_scale: 0.5 * run.case().fluid.density * impact_speed * impact_speed,
     })
 }
 
@@ -458,7 +462,6 @@ pub fn run_accuracy(mut print: impl FnMut(&str)) -> Result<Vec<PresetResult>, Be
         "impact speed, mean force after impact, P1..P5 smoothed peaks (noise), against the finest:",
     );
     for r in &results {
-        let q = 0.5 * 1000.0 * r.impact_speed * r.impact_speed;
         print(&format!(
             "{:<10} impact {:.3} m/s ({})  force {:.0} N/m ({})  peaks {}",
             r.preset.split(':').next().unwrap_or(&r.preset),
@@ -471,7 +474,7 @@ pub fn run_accuracy(mut print: impl FnMut(&str)) -> Result<Vec<PresetResult>, Be
                     "{:.0} Pa ({}; noise {:.2} q)",
                     r.smoothed_peak[k],
                     pct(r.smoothed_peak[k], fine.smoothed_peak[k]),
-                    r.noise[k] / q
+                    r.noise[k] / r.pressure_scale
                 ))
                 .collect::<Vec<_>>()
                 .join(", ")
