@@ -375,6 +375,7 @@ pub fn run_preset(preset: &Preset) -> Result<PresetResult, BenchError> {
         let values: Vec<f64> = h.rows.iter().map(|r| r[c]).collect();
         signal::noise_figure(&times, &values, run.case().output.noise_window)
     };
+    let figures = [1, 2, 3, 4, 5].map(figure);
     Ok(PresetResult {
         preset: name.to_string(),
         l0: preset.l0,
@@ -390,8 +391,8 @@ pub fn run_preset(preset: &Preset) -> Result<PresetResult, BenchError> {
         mean_pressure: [1, 2, 3, 4, 5].map(|k| mean_over(h, col(&format!("P{k}[")), 0.12, 0.22)),
         impact_speed,
         mean_force_after_impact: impact.map_or(f64::NAN, |t| mean_over(h, f, t, end)),
-        smoothed_peak: [1, 2, 3, 4, 5].map(|k| figure(k).smoothed_max),
-        noise: [1, 2, 3, 4, 5].map(|k| figure(k).noise),
+        smoothed_peak: figures.map(|f| f.smoothed_max),
+        noise: figures.map(|f| f.noise),
         pressure_scale: 0.5 * run.case().fluid.density * impact_speed * impact_speed,
     })
 }
