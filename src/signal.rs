@@ -116,6 +116,38 @@ pub fn noise_figure(times: &[f64], values: &[f64], width: f64) -> NoiseFigure {
     }
 }
 
+/// At most `2 × buckets` points of `(times, values)` for drawing: the rows
+/// split into `buckets` runs of consecutive rows, each kept as its lowest
+/// and highest point in time order (every row if there are few). Unlike
+/// taking every k-th row, the drawn line keeps every peak and trough, which
+/// is what a faint raw signal under its moving mean is there to show.
+pub fn min_max_points(times: &[f64], values: &[f64], buckets: usize) -> Vec<[f64; 2]> {
+    let n = times.len().min(values.len());
+    if n <= 2 * buckets.max(1) {
+        return (0..n).map(|i| [times[i], values[i]]).collect();
+    }
+    let per = n.div_ceil(buckets.max(1));
+    let mut points = Vec::with_capacity(2 * buckets + 1);
+    for start in (0..n).step_by(per) {
+        let end = (start + per).min(n);
+        let (mut lo, mut hi) = (start, start);
+        for i in start..end {
+            if values[i] < values[lo] {
+                lo = i;
+            }
+            if values[i] > values[hi] {
+                hi = i;
+            }
+        }
+        let (a, b) = (lo.min(hi), lo.max(hi));
+        points.push([times[a], values[a]]);
+        if b != a {
+            points.push([times[b], values[b]]);
+        }
+    }
+    points
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -179,5 +211,25 @@ mod tests {
         let figure = noise_figure(&[], &[], 2e-3);
         assert_eq!(figure.noise, 0.0);
         assert_eq!(figure.window, 2e-3);
+    }
+
+    #[test]
+    fn min_max_points_keep_every_peak() {
+        // A slow ramp with one-row spikes the drawing must not drop.
+        let times: Vec<f64> = (0..10_000).map(|i| i as f64 * 1e-4).collect();
+        let mut values: Vec<f64> = times.clone();
+        values[1234] = 50.0;
+        values[7777] = -50.0;
+        let points = min_max_points(&times, &values, 300);
+        assert!(points.len() <= 600, "{}", points.len());
+        assert!(points.iter().any(|p| p[1] == 50.0 && p[0] == times[1234]));
+        assert!(points.iter().any(|p| p[1] == -50.0 && p[0] == times[7777]));
+        // In time order, first and last rows' buckets included.
+        assert!(points.windows(2).all(|w| w[0][0] < w[1][0]));
+        assert_eq!(points[0][0], 0.0);
+        assert!(points.last().expect("points")[0] > 0.99);
+        // Few rows: all of them.
+        assert_eq!(min_max_points(&times[..5], &values[..5], 300).len(), 5);
+        assert!(min_max_points(&[], &[], 300).is_empty());
     }
 }

@@ -6,6 +6,7 @@
 //! here computes physics, and no frame waits on a step.
 
 pub mod headless;
+pub mod raster;
 pub mod render;
 pub mod ui;
 pub mod window;

@@ -1,19 +1,23 @@
-//! Particle drawing: every particle of the scene in one dynamic [`Mesh`]
-//! (a small hexagon per particle, vertex colours), rewritten from the latest
-//! [`Frame`] the solver thread published (when a new one came or the colours
-//! changed), so the whole scene is one draw call. Also the view:
+//! Particle drawing: every particle of the scene drawn into one image at the
+//! window's pixel size ([`super::raster`]), shown as one sprite over the
+//! scene area, and the wedge outline as a small [`Mesh`]. Both are redrawn
+//! from the latest [`Frame`] the solver thread published, and only when a
+//! new one came, the colours changed or the view moved. Also the view:
 //! fit to the tank, zoom with the wheel, pan by dragging.
 //!
 //! Thin glue: colours and geometry only, no physics.
 
 use bevy::asset::RenderAssetUsages;
 use bevy::camera::visibility::NoFrustumCulling;
+use bevy::image::ImageSampler;
 use bevy::input::mouse::{AccumulatedMouseScroll, MouseScrollUnit};
 use bevy::mesh::{Indices, PrimitiveTopology};
 use bevy::prelude::*;
+use bevy::render::render_resource::{Extent3d, TextureDimension, TextureFormat};
 use bevy::window::{PrimaryWindow, WindowResized};
 use bevy_egui::input::EguiWantsInput;
 
+use super::raster;
 use super::worker::Frame;
 use super::{SceneRebuilt, SimRun};
 use crate::mps::{ParticleKind, PressureCondition};
@@ -62,7 +66,7 @@ impl ColourField {
     }
 
     /// The value of particle `i`.
-    fn value(self, frame: &Frame, i: usize) -> f64 {
+    pub(super) fn value(self, frame: &Frame, i: usize) -> f64 {
         let p = &frame.particles;
         match self {
             ColourField::Pressure => p.pressure[i],
@@ -123,16 +127,18 @@ pub struct SceneView {
     pub fit_requested: bool,
     /// The pointer is over the panel (or another egui area) this frame.
     pub pointer_over_ui: bool,
-    /// Particles drawn in the last frame.
+    /// Particles drawn in the last frame (inside the view).
     pub drawn_particles: usize,
+    /// Size of the particle image, pixels.
+    pub image_size: (usize, usize),
 }
 
-/// The mesh holding every particle.
+/// The particle image and its sprite, and the wedge outline's mesh.
 #[derive(Resource)]
-struct ParticleMesh {
-    handle: Handle<Mesh>,
-    indexed_particles: usize,
-    indexed_outline: usize,
+struct SceneDrawing {
+    image: Handle<Image>,
+    sprite: Entity,
+    outline: Handle<Mesh>,
 }
 
 /// Marks the scene camera.
@@ -153,7 +159,7 @@ impl Plugin for RenderPlugin {
             .add_systems(Startup, setup_scene)
             .add_systems(
                 Update,
-                (request_fit, fit_view, pan_zoom, update_particle_mesh)
+                (request_fit, fit_view, pan_zoom, update_scene_drawing)
                     .chain()
                     .after(super::SimSet::Step),
             )
@@ -161,12 +167,15 @@ impl Plugin for RenderPlugin {
     }
 }
 
-/// Multisampling on a GPU; off on a software renderer (Mesa's lavapipe
-/// under Xvfb), where 4× MSAA costs about half the frame rate.
+/// Multisampling and vsync on a GPU; both off on a software renderer
+/// (Mesa's lavapipe under Xvfb), where 4× MSAA costs about half the frame
+/// rate and waiting for a vertical blank that Xvfb only emulates about a
+/// fifth.
 fn choose_msaa(
     mut commands: Commands,
     adapter: Option<Res<bevy::render::renderer::RenderAdapterInfo>>,
     camera: Single<Entity, With<SceneCamera>>,
+    mut window: Single<&mut Window, With<PrimaryWindow>>,
     mut done: Local<bool>,
 ) {
     let Some(adapter) = adapter else {
@@ -178,16 +187,14 @@ fn choose_msaa(
     *done = true;
     // wgpu's `DeviceType::Cpu`; the type itself is not re-exported by Bevy.
     if format!("{:?}", adapter.device_type) == "Cpu" {
-        info!("software renderer ({}): MSAA off", adapter.name);
+        info!("software renderer ({}): MSAA and vsync off", adapter.name);
         commands.entity(*camera).insert(Msaa::Off);
+        window.present_mode = bevy::window::PresentMode::AutoNoVsync;
     }
 }
 
 /// Scene background (sRGB).
 pub const BACKGROUND: Color = Color::srgb(0.13, 0.14, 0.17);
-
-/// Vertices of one particle's hexagon (centre plus six corners).
-const HEX_VERTICES: usize = 7;
 
 /// Viridis, sampled at nine points (sRGB, 0..255).
 const VIRIDIS: [[u8; 3]; 9] = [
@@ -222,7 +229,7 @@ fn linear(srgb: [f32; 3]) -> [f32; 4] {
         .to_f32_array()
 }
 
-fn kind_colour(kind: ParticleKind) -> [f32; 3] {
+pub(super) fn kind_colour(kind: ParticleKind) -> [f32; 3] {
     match kind {
         ParticleKind::Wall => [0.62, 0.63, 0.66],
         ParticleKind::DummyWall => [0.40, 0.41, 0.44],
@@ -254,9 +261,32 @@ pub fn robust_range(values: &mut [f64]) -> (f64, f64) {
 fn setup_scene(
     mut commands: Commands,
     mut meshes: ResMut<Assets<Mesh>>,
+    mut images: ResMut<Assets<Image>>,
     mut materials: ResMut<Assets<ColorMaterial>>,
 ) {
     commands.spawn((Camera2d, SceneCamera));
+    // Resized to the view at the first draw.
+    let mut image = Image::new_fill(
+        Extent3d {
+            width: 1,
+            height: 1,
+            depth_or_array_layers: 1,
+        },
+        TextureDimension::D2,
+        &raster::rgba8(BACKGROUND.to_srgba().to_f32_array_no_alpha()),
+        TextureFormat::Rgba8UnormSrgb,
+        RenderAssetUsages::MAIN_WORLD | RenderAssetUsages::RENDER_WORLD,
+    );
+    image.sampler = ImageSampler::nearest();
+    let image = images.add(image);
+    let sprite = commands
+        .spawn((
+            Sprite::from_image(image.clone()),
+            Transform::default(),
+            // Placed over the view every frame; its bounds would go stale.
+            NoFrustumCulling,
+        ))
+        .id();
     let mesh = Mesh::new(
         PrimitiveTopology::TriangleList,
         RenderAssetUsages::MAIN_WORLD | RenderAssetUsages::RENDER_WORLD,
@@ -264,19 +294,25 @@ fn setup_scene(
     .with_inserted_attribute(Mesh::ATTRIBUTE_POSITION, Vec::<[f32; 3]>::new())
     .with_inserted_attribute(Mesh::ATTRIBUTE_COLOR, Vec::<[f32; 4]>::new())
     .with_inserted_indices(Indices::U32(Vec::new()));
-    let handle = meshes.add(mesh);
+    let outline = meshes.add(mesh);
     commands.spawn((
-        Mesh2d(handle.clone()),
-        // White: the vertex colours are the colours.
-        MeshMaterial2d(materials.add(ColorMaterial::from_color(Color::WHITE))),
-        Transform::default(),
+        Mesh2d(outline.clone()),
+        // White: the vertex colours are the colours. Blended, so it is drawn
+        // in the same (z-sorted) phase as the sprite, over it; an opaque mesh
+        // is drawn before every sprite.
+        MeshMaterial2d(materials.add(ColorMaterial {
+            alpha_mode: bevy::sprite_render::AlphaMode2d::Blend,
+            ..ColorMaterial::from_color(Color::WHITE)
+        })),
+        // Over the particle image.
+        Transform::from_xyz(0.0, 0.0, 1.0),
         // The mesh changes every frame; its bounds would go stale.
         NoFrustumCulling,
     ));
-    commands.insert_resource(ParticleMesh {
-        handle,
-        indexed_particles: usize::MAX,
-        indexed_outline: usize::MAX,
+    commands.insert_resource(SceneDrawing {
+        image,
+        sprite,
+        outline,
     });
 }
 
@@ -392,22 +428,6 @@ fn pan_zoom(
     }
 }
 
-fn push_hexagon(
-    positions: &mut Vec<[f32; 3]>,
-    colours: &mut Vec<[f32; 4]>,
-    centre: Vec2,
-    radius: f32,
-    z: f32,
-    colour: [f32; 4],
-) {
-    positions.push([centre.x, centre.y, z]);
-    for k in 0..6 {
-        let a = std::f32::consts::FRAC_PI_3 * k as f32 + std::f32::consts::FRAC_PI_6;
-        positions.push([centre.x + radius * a.cos(), centre.y + radius * a.sin(), z]);
-    }
-    colours.extend(std::iter::repeat_n(colour, HEX_VERTICES));
-}
-
 fn push_segment(
     positions: &mut Vec<[f32; 3]>,
     colours: &mut Vec<[f32; 4]>,
@@ -426,46 +446,20 @@ fn push_segment(
     colours.extend(std::iter::repeat_n(colour, 4));
 }
 
-/// The particle mesh's contents for one frame.
+/// The wedge outline's mesh for one frame: a quad per hull segment.
 #[derive(Clone, Debug, Default)]
-pub struct ParticleVertices {
-    /// Vertex positions, m (z orders body over fluid).
+pub struct OutlineVertices {
+    /// Vertex positions, m.
     pub positions: Vec<[f32; 3]>,
     /// Linear RGBA vertex colours.
     pub colours: Vec<[f32; 4]>,
     /// Triangle indices.
     pub indices: Vec<u32>,
-    /// The colour range used (field units).
-    pub range: (f64, f64),
-    /// Particles drawn.
-    pub particles: usize,
-    /// Outline segments drawn.
-    pub outline_segments: usize,
 }
 
-/// Builds every particle's hexagon (and the wedge outline) for `settings`.
-pub fn particle_vertices(frame: &Frame, settings: &ColourSettings) -> ParticleVertices {
-    let p = &frame.particles;
-    let n = p.len();
-    let field = settings.field;
-    // Colour range from the fluid values.
-    let range = if field == ColourField::FreeSurface {
-        (0.0, 1.0)
-    } else if settings.auto_range {
-        let mut values: Vec<f64> = (0..n)
-            .filter(|&i| p.kind[i] == ParticleKind::Fluid)
-            .map(|i| field.value(frame, i))
-            .collect();
-        robust_range(&mut values)
-    } else if settings.fixed_max > settings.fixed_min {
-        (settings.fixed_min, settings.fixed_max)
-    } else {
-        (settings.fixed_min, settings.fixed_min + 1.0)
-    };
-    let span = range.1 - range.0;
-
-    // Circumradius 0.6 l0: neighbours on the lattice overlap a little, no gaps.
-    let radius = 0.6 * frame.l0 as f32;
+/// The body's outline (none without a body), its line as wide as a third
+/// of a particle.
+pub fn outline_vertices(frame: &Frame) -> OutlineVertices {
     let outline: Vec<Vec2> = frame
         .body
         .as_ref()
@@ -477,35 +471,8 @@ pub fn particle_vertices(frame: &Frame, settings: &ColourSettings) -> ParticleVe
                 .collect()
         })
         .unwrap_or_default();
-    let mut positions = Vec::with_capacity(n * HEX_VERTICES + outline.len() * 4);
+    let mut positions = Vec::with_capacity(outline.len() * 4);
     let mut colours = Vec::with_capacity(positions.capacity());
-    for i in 0..n {
-        let kind = p.kind[i];
-        let colour = if kind == ParticleKind::Fluid {
-            let t = match field {
-                ColourField::FreeSurface => {
-                    if field.value(frame, i) > 0.5 {
-                        1.0
-                    } else {
-                        0.25
-                    }
-                }
-                _ => (field.value(frame, i) - range.0) / span,
-            };
-            viridis(t)
-        } else {
-            kind_colour(kind)
-        };
-        let z = if kind.is_body() { 0.2 } else { 0.0 };
-        push_hexagon(
-            &mut positions,
-            &mut colours,
-            p.position[i].as_vec2(),
-            radius,
-            z,
-            linear(colour),
-        );
-    }
     let line_colour = linear([0.10, 0.05, 0.02]);
     for k in 0..outline.len() {
         let (a, b) = (outline[k], outline[(k + 1) % outline.len()]);
@@ -518,46 +485,81 @@ pub fn particle_vertices(frame: &Frame, settings: &ColourSettings) -> ParticleVe
             line_colour,
         );
     }
-    ParticleVertices {
+    let indices = (0..outline.len() as u32)
+        .flat_map(|s| {
+            let v = 4 * s;
+            [v, v + 1, v + 2, v, v + 2, v + 3]
+        })
+        .collect();
+    OutlineVertices {
         positions,
         colours,
-        indices: triangle_indices(n, outline.len()),
-        range,
-        particles: n,
-        outline_segments: outline.len(),
+        indices,
     }
 }
 
-/// Indices of `particles` hexagons followed by `segments` outline quads.
-fn triangle_indices(particles: usize, segments: usize) -> Vec<u32> {
-    let mut indices = Vec::with_capacity(particles * 18 + segments * 6);
-    for i in 0..particles as u32 {
-        let c = i * HEX_VERTICES as u32;
-        for k in 0..6u32 {
-            indices.extend([c, c + 1 + k, c + 1 + (k + 1) % 6]);
-        }
+/// Most pixels the particle image has; a larger view is drawn at a coarser
+/// pixel and scaled up (a 4K screen would otherwise fill and upload 33 MB a
+/// frame).
+const MAX_IMAGE_PIXELS: usize = 4_000_000;
+
+/// The part of the window right of the panel, as an image viewport, and
+/// where its sprite goes (centre and size in world units).
+fn scene_viewport(
+    window: &Window,
+    panel_width: f32,
+    camera: &Transform,
+    metres_per_logical_px: f32,
+) -> (raster::Viewport, Vec2, Vec2) {
+    let logical = Vec2::new(
+        (window.width() - panel_width).max(1.0),
+        window.height().max(1.0),
+    );
+    let mut px_per_logical = window.scale_factor().max(0.01);
+    let physical = logical * px_per_logical;
+    let pixels = (physical.x * physical.y) as usize;
+    if pixels > MAX_IMAGE_PIXELS {
+        px_per_logical *= (MAX_IMAGE_PIXELS as f32 / pixels as f32).sqrt();
     }
-    let base = (particles * HEX_VERTICES) as u32;
-    for s in 0..segments as u32 {
-        let v = base + 4 * s;
-        indices.extend([v, v + 1, v + 2, v, v + 2, v + 3]);
-    }
-    indices
+    let width = ((logical.x * px_per_logical).round() as usize).max(1);
+    let height = ((logical.y * px_per_logical).round() as usize).max(1);
+    let metres_per_pixel = metres_per_logical_px / px_per_logical;
+    // The window's centre is the camera's position; the area starts at the panel.
+    let centre =
+        camera.translation.truncate() + Vec2::new(0.5 * panel_width * metres_per_logical_px, 0.0);
+    let size = Vec2::new(width as f32, height as f32) * metres_per_pixel;
+    let viewport = raster::Viewport {
+        top_left: centre + Vec2::new(-0.5 * size.x, 0.5 * size.y),
+        metres_per_pixel,
+        width,
+        height,
+    };
+    (viewport, centre, size)
 }
 
-/// What the particle mesh shows: the frame's serial (new after every step
-/// and rebuild) and the colour settings.
-type MeshKey = (u64, ColourField, bool, f64, f64);
+/// What the scene shows: the frame's serial (new after every step and
+/// rebuild), the colour settings and the viewport.
+type DrawKey = (u64, ColourField, bool, f64, f64, raster::Viewport);
 
-fn update_particle_mesh(
+#[allow(clippy::too_many_arguments)]
+fn update_scene_drawing(
     run: Res<SimRun>,
     mut settings: ResMut<ColourSettings>,
     mut view: ResMut<SceneView>,
-    mut particle_mesh: ResMut<ParticleMesh>,
+    drawing: Res<SceneDrawing>,
+    window: Single<&Window, With<PrimaryWindow>>,
+    camera: Single<(&Transform, &Projection), With<SceneCamera>>,
+    mut sprites: Query<(&mut Sprite, &mut Transform), Without<SceneCamera>>,
+    mut images: ResMut<Assets<Image>>,
     mut meshes: ResMut<Assets<Mesh>>,
-    mut drawn: Local<Option<MeshKey>>,
+    mut drawn: Local<Option<DrawKey>>,
 ) {
-    // Paused, or between two steps: the mesh already shows this frame.
+    let (camera_transform, projection) = camera.into_inner();
+    let Projection::Orthographic(ortho) = projection else {
+        return;
+    };
+    let (viewport, centre, size) =
+        scene_viewport(&window, view.panel_width, camera_transform, ortho.scale);
     let frame = run.frame();
     let key = (
         frame.serial,
@@ -565,26 +567,48 @@ fn update_particle_mesh(
         settings.auto_range,
         settings.fixed_min,
         settings.fixed_max,
+        viewport,
     );
+    // Paused with the view still: the image already shows this frame.
     if *drawn == Some(key) {
         return;
     }
     *drawn = Some(key);
-    let v = particle_vertices(frame, &settings);
-    settings.shown_range = v.range;
-    view.drawn_particles = v.particles;
-    let needs_indices = particle_mesh.indexed_particles != v.particles
-        || particle_mesh.indexed_outline != v.outline_segments;
-    let Some(mut mesh) = meshes.get_mut(&particle_mesh.handle) else {
+    if let Ok((mut sprite, mut transform)) = sprites.get_mut(drawing.sprite) {
+        sprite.custom_size = Some(size);
+        transform.translation = centre.extend(0.0);
+    }
+    // A new image each time, put in place of the old: the sprite did not
+    // show an image edited in place through `Assets::get_mut` (seen with
+    // Bevy 0.19.1 and lavapipe), and a fresh buffer costs well under the
+    // drawing.
+    let mut rgba = vec![0; viewport.width * viewport.height * raster::BYTES_PER_PIXEL];
+    let background = raster::rgba8(BACKGROUND.to_srgba().to_f32_array_no_alpha());
+    let result = raster::draw_particles(frame, &settings, &viewport, background, &mut rgba);
+    settings.shown_range = result.range;
+    view.drawn_particles = result.visible;
+    view.image_size = (viewport.width, viewport.height);
+    let mut image = Image::new(
+        Extent3d {
+            width: viewport.width as u32,
+            height: viewport.height as u32,
+            depth_or_array_layers: 1,
+        },
+        TextureDimension::D2,
+        rgba,
+        TextureFormat::Rgba8UnormSrgb,
+        RenderAssetUsages::MAIN_WORLD | RenderAssetUsages::RENDER_WORLD,
+    );
+    // One image pixel per screen pixel: no filtering needed, none wanted.
+    image.sampler = ImageSampler::nearest();
+    if images.insert(&drawing.image, image).is_err() {
         return;
-    };
-    mesh.insert_attribute(Mesh::ATTRIBUTE_POSITION, v.positions);
-    mesh.insert_attribute(Mesh::ATTRIBUTE_COLOR, v.colours);
-    // Indices only change with the particle count (a rebuild).
-    if needs_indices {
-        mesh.insert_indices(Indices::U32(v.indices));
-        particle_mesh.indexed_particles = v.particles;
-        particle_mesh.indexed_outline = v.outline_segments;
+    }
+    let outline = outline_vertices(frame);
+    if let Some(mut mesh) = meshes.get_mut(&drawing.outline) {
+        mesh.insert_attribute(Mesh::ATTRIBUTE_POSITION, outline.positions);
+        mesh.insert_attribute(Mesh::ATTRIBUTE_COLOR, outline.colours);
+        mesh.insert_indices(Indices::U32(outline.indices));
     }
 }
 
@@ -601,7 +625,7 @@ mod tests {
     }
 
     #[test]
-    fn one_mesh_holds_every_particle_and_the_outline() {
+    fn the_outline_traces_the_hull() {
         let case = crate::case::CaseFile::parse(
             crate::case::DEFAULT_CASE,
             "default",
@@ -610,30 +634,20 @@ mod tests {
         .expect("valid");
         let run = crate::run::Run::new(case, "default").expect("builds");
         let frame = Frame::of(&run);
-        let sim = run.sim();
-        let n = sim.particles().len();
-        let v = particle_vertices(&frame, &ColourSettings::default());
-        assert_eq!(v.particles, n);
-        // The hull's five corners: keel, chines, deck corners.
-        assert_eq!(v.outline_segments, 5);
-        assert_eq!(v.positions.len(), n * HEX_VERTICES + 5 * 4);
+        let v = outline_vertices(&frame);
+        // The hull's five corners: keel, chines, deck corners; a quad each.
+        assert_eq!(v.positions.len(), 5 * 4);
         assert_eq!(v.colours.len(), v.positions.len());
-        assert_eq!(v.indices.len(), n * 18 + 5 * 6);
+        assert_eq!(v.indices.len(), 5 * 6);
         assert!(v.indices.iter().all(|&i| (i as usize) < v.positions.len()));
-        // Walls are grey (equal channels), the wedge is orange (red > blue).
-        let p = sim.particles();
-        let first = |kind| p.kind.iter().position(|k| *k == kind).expect("present");
-        let wall = v.colours[first(ParticleKind::Wall) * HEX_VERTICES];
-        assert!((wall[0] - wall[2]).abs() < 0.1, "{wall:?}");
-        let body = v.colours[first(ParticleKind::BodySurface) * HEX_VERTICES];
-        assert!(body[0] > 2.0 * body[2]);
-        let fixed = ColourSettings {
-            auto_range: false,
-            fixed_min: 10.0,
-            fixed_max: 20.0,
-            ..ColourSettings::default()
-        };
-        assert_eq!(particle_vertices(&frame, &fixed).range, (10.0, 20.0));
+        // The keel is on the outline.
+        let keel = frame.body.as_ref().expect("a wedge").keel.as_vec2();
+        let nearest = v
+            .positions
+            .iter()
+            .map(|p| Vec2::new(p[0], p[1]).distance(keel))
+            .fold(f32::INFINITY, f32::min);
+        assert!(nearest < 0.02, "{nearest}");
     }
 
     #[test]

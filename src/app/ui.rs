@@ -22,10 +22,13 @@ use super::{DropRequest, SceneRebuilt, SimClock, SimCommand, SimRun, SimStatus};
 use crate::case::{CaseFile, MotionType};
 use crate::mps::{LaplacianModel, LiveSettings, PressureSource, SurfaceDetection};
 use crate::run::Run;
-use crate::signal::moving_mean;
+use crate::signal::{min_max_points, moving_mean};
 
-/// Most points drawn per plotted line.
-const PLOT_POINTS: usize = 2000;
+/// Runs of rows each plotted line is cut into (each drawn as its lowest and
+/// highest point, see [`crate::signal::min_max_points`]): about one per
+/// pixel of the panel's plots. At 2000 points a line, the plots' thin
+/// triangles cost the software renderer more than the whole particle image.
+const PLOT_BUCKETS: usize = 300;
 
 pub use crate::case::PRESETS;
 
@@ -654,20 +657,19 @@ fn status_section(ui: &mut egui::Ui, p: &PanelParams, state: &PanelState) {
     }
 }
 
-/// Up to [`PLOT_POINTS`] `(t, column)` points of the history.
+/// The history's `(t, column)` points for drawing, each peak kept.
 fn series(run: &RunHandle, column: usize) -> Vec<[f64; 2]> {
     let rows = &run.history().rows;
-    let stride = rows.len().div_ceil(PLOT_POINTS).max(1);
-    let last_skipped = !rows.is_empty() && !(rows.len() - 1).is_multiple_of(stride);
-    rows.iter()
-        .step_by(stride)
-        .chain(rows.last().filter(|_| last_skipped))
-        .filter_map(|r| Some([r[0], *r.get(column)?]))
-        .collect()
+    let times: Vec<f64> = rows.iter().map(|r| r[0]).collect();
+    let values: Vec<f64> = rows
+        .iter()
+        .map(|r| r.get(column).copied().unwrap_or(0.0))
+        .collect();
+    min_max_points(&times, &values, PLOT_BUCKETS)
 }
 
-/// The column's centred moving mean over the case's noise window, at the
-/// points [`series`] draws (smoothed over every row, then thinned).
+/// The column's centred moving mean over the case's noise window (smoothed
+/// over every row, then thinned for drawing).
 fn smoothed_series(run: &RunHandle, column: usize) -> Vec<[f64; 2]> {
     let rows = &run.history().rows;
     let times: Vec<f64> = rows.iter().map(|r| r[0]).collect();
@@ -676,19 +678,7 @@ fn smoothed_series(run: &RunHandle, column: usize) -> Vec<[f64; 2]> {
         .map(|r| r.get(column).copied().unwrap_or(0.0))
         .collect();
     let smoothed = moving_mean(&times, &values, run.case().output.noise_window);
-    let stride = rows.len().div_ceil(PLOT_POINTS).max(1);
-    let mut points: Vec<[f64; 2]> = times
-        .iter()
-        .zip(&smoothed)
-        .step_by(stride)
-        .map(|(t, v)| [*t, *v])
-        .collect();
-    if let (Some(t), Some(v)) = (times.last(), smoothed.last())
-        && points.last().is_some_and(|p| p[0] != *t)
-    {
-        points.push([*t, *v]);
-    }
-    points
+    min_max_points(&times, &smoothed, PLOT_BUCKETS)
 }
 
 /// A raw signal drawn faint with its moving mean over it, in one colour.

@@ -171,7 +171,8 @@ fn log_stats(
         return;
     }
     let frame = run.frame();
-    // Every 2D mesh entity is one draw call in the 2D pass (egui aside).
+    // Every 2D mesh entity is one draw call in the 2D pass (egui and the
+    // particle image's sprite aside).
     let mesh_entities = meshes.iter().count();
     let vertices: usize = meshes
         .iter()
@@ -179,13 +180,15 @@ fn log_stats(
         .map(|m| m.count_vertices())
         .sum();
     eprintln!(
-        "stats: fps {:.1}  steps/s {:.1}  real-time factor {:.3}{}  t = {:.4} s  particles {} in {} mesh entity(ies), {} vertices",
+        "stats: fps {:.1}  steps/s {:.1}  real-time factor {:.3}{}  t = {:.4} s  particles {} in a {}x{} image, {} mesh entity(ies), {} vertices",
         log.frames as f64 / elapsed,
         status.steps_per_second,
         status.real_time_factor,
         if status.behind { " (behind)" } else { "" },
         frame.time,
         view.drawn_particles,
+        view.image_size.0,
+        view.image_size.1,
         mesh_entities,
         vertices,
     );
