@@ -384,6 +384,9 @@ pub struct FineFigures {
     pub impact_speed: Option<f64>,
     /// Mean vertical fluid force after impact, N/m.
     pub mean_force_after_impact: Option<f64>,
+    /// Peak of the vertical fluid force's moving mean (over the noise
+    /// window), N/m.
+    pub peak_force: Option<f64>,
     /// Smoothed peak of each pressure column, Pa: `(column, value)`.
     pub probe_peaks: Vec<(String, f64)>,
 }
@@ -408,6 +411,10 @@ impl FineFigures {
             (!after.is_empty()).then(|| after.iter().sum::<f64>() / after.len() as f64)
         });
         let times: Vec<f64> = history.rows.iter().map(|r| r[0]).collect();
+        let peak_force = force.map(|f| {
+            let values: Vec<f64> = history.rows.iter().map(|r| r[f]).collect();
+            noise_figure(&times, &values, noise_window).smoothed_max
+        });
         let probe_peaks = history
             .columns
             .iter()
@@ -424,13 +431,15 @@ impl FineFigures {
         Self {
             impact_speed,
             mean_force_after_impact,
+            peak_force,
             probe_peaks,
         }
     }
 
     /// Relative differences `self/finest − 1`: `(figure, difference)` for
-    /// the impact speed, the mean force after impact and each probe peak
-    /// that both have (a zero reference is skipped).
+    /// the impact speed, the mean force after impact, the smoothed force's
+    /// peak and each probe peak that both have (a zero reference is
+    /// skipped).
     pub fn differences(&self, finest: &FineFigures) -> Vec<(String, f64)> {
         let relative = |a: f64, b: f64| (b != 0.0).then(|| a / b - 1.0);
         let mut out = Vec::new();
@@ -443,6 +452,11 @@ impl FineFigures {
             && let Some(d) = relative(a, b)
         {
             out.push(("mean_force".to_string(), d));
+        }
+        if let (Some(a), Some(b)) = (self.peak_force, finest.peak_force)
+            && let Some(d) = relative(a, b)
+        {
+            out.push(("peak_force".to_string(), d));
         }
         for (column, a) in &self.probe_peaks {
             if let Some((_, b)) = finest.probe_peaks.iter().find(|(c, _)| c == column)
@@ -509,17 +523,23 @@ mod tests {
         let a = FineFigures {
             impact_speed: Some(1.1),
             mean_force_after_impact: Some(90.0),
+            peak_force: Some(300.0),
             probe_peaks: vec![("P1[Pa]".into(), 200.0)],
         };
         let b = FineFigures {
             impact_speed: Some(1.0),
             mean_force_after_impact: Some(100.0),
+            peak_force: Some(400.0),
             probe_peaks: vec![("P1[Pa]".into(), 100.0)],
         };
         let d = a.differences(&b);
         let names: Vec<&str> = d.iter().map(|x| x.0.as_str()).collect();
-        assert_eq!(names, ["impact_speed", "mean_force", "peak_P1"]);
+        assert_eq!(
+            names,
+            ["impact_speed", "mean_force", "peak_force", "peak_P1"]
+        );
         assert!((d[0].1 - 0.1).abs() < 1e-12 && (d[1].1 + 0.1).abs() < 1e-12);
-        assert!((d[2].1 - 1.0).abs() < 1e-12);
+        assert!((d[2].1 + 0.25).abs() < 1e-12);
+        assert!((d[3].1 - 1.0).abs() < 1e-12);
     }
 }

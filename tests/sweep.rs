@@ -254,3 +254,19 @@ fn bad_sweep_files_are_refused_naming_the_key() {
         "base",
     );
 }
+
+#[test]
+fn every_shipped_sweep_file_is_valid() {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("sweeps");
+    let mut checked = 0;
+    for entry in std::fs::read_dir(&dir).expect("sweeps/") {
+        let path = entry.expect("entry").path();
+        if path.extension().is_some_and(|e| e == "toml") {
+            let sweep = mps_lab::sweep::Sweep::load(&path)
+                .unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+            assert!(!sweep.points.is_empty(), "{}", path.display());
+            checked += 1;
+        }
+    }
+    assert!(checked >= 3, "{checked} sweep files");
+}

@@ -15,6 +15,8 @@
 //! [vary]                             # the grid; the first key varies slowest
 //! "solver.l0" = [0.005715, 0.0028575]
 //! "solver.courant" = [0.1, 0.2]
+//! # A table is one dimension whose keys step together (equal lengths):
+//! # tank = { "tank.width" = [1.0, 1.4], "wedge.keel_x" = [0.5, 0.7] }
 //! ```
 //!
 //! Each point runs headless into `DIR/points/<k>/` (`case.toml`,
@@ -103,8 +105,9 @@ pub enum Reference {
     /// of the face probes; the error is the RMS of the two relative errors.
     Wagner,
     /// The point named by `finest`: relative differences of the impact
-    /// speed, the mean force after impact and the smoothed probe peaks
-    /// (RMS over the probes); the error is the RMS of the three.
+    /// speed, the mean force after impact, the smoothed force's peak and
+    /// the smoothed probe peaks (RMS over the probes); the error is the RMS
+    /// of the four.
     Fine,
 }
 
@@ -122,7 +125,7 @@ impl Reference {
                 "RMS of (a) the force coefficient F/(ρV³t) fitted over 0.01..0.04 s after contact against Wagner's (π³/4)cot²β and (b) the RMS relative error of the smoothed face-probe peaks against Wagner's Cp_max·½ρV²"
             }
             Reference::Fine => {
-                "RMS of the relative differences from the finest point: impact speed, mean force after impact, smoothed probe peaks (RMS over probes)"
+                "RMS of the relative differences from the finest point: impact speed, mean force after impact, peak of the smoothed force, smoothed probe peaks (RMS over probes)"
             }
         }
     }
@@ -133,7 +136,12 @@ impl Reference {
             Reference::Hydrostatic => &[],
             Reference::MartinMoyce => &["front_max_error"],
             Reference::Wagner => &["force_coefficient", "force_error", "peak_error"],
-            Reference::Fine => &["impact_speed_diff", "mean_force_diff", "peak_diff"],
+            Reference::Fine => &[
+                "impact_speed_diff",
+                "mean_force_diff",
+                "peak_force_diff",
+                "peak_diff",
+            ],
         }
     }
 }
@@ -289,42 +297,102 @@ impl Sweep {
                     .into(),
             ));
         }
-        let mut keys = Vec::new();
-        let mut values = Vec::new();
-        for (k, v) in &raw.vary {
-            let key = format!("vary.\"{k}\"");
-            let list = match v {
-                toml::Value::Array(list) if !list.is_empty() => list.clone(),
-                toml::Value::Array(_) => {
-                    return Err(key_error(&key, "the list of values is empty".into()));
+        // Each entry of [vary] is one dimension of the grid: a key with its
+        // list of values, or a named group of keys whose lists have one
+        // length and step together (the tank's width with the water's
+        // extent and the wedge's position, say).
+        let mut keys: Vec<String> = Vec::new();
+        let mut values: Vec<Vec<toml::Value>> = Vec::new();
+        let mut dimensions: Vec<Vec<usize>> = Vec::new();
+        let value_list = |key: &str, v: &toml::Value| match v {
+            toml::Value::Array(list) if !list.is_empty() => Ok(list.clone()),
+            toml::Value::Array(_) => Err(key_error(key, "the list of values is empty".into())),
+            _ => Err(key_error(
+                key,
+                format!(
+                    "expected a list of values (or a table of lists that vary together), found {}",
+                    v.type_str()
+                ),
+            )),
+        };
+        for (name, v) in &raw.vary {
+            let members: Vec<(String, String, Vec<toml::Value>)> = match v {
+                toml::Value::Table(group) => {
+                    if group.is_empty() {
+                        return Err(key_error(
+                            &format!("vary.\"{name}\""),
+                            "a group names at least one key with its list of values".into(),
+                        ));
+                    }
+                    let mut members = Vec::new();
+                    for (k, list) in group {
+                        let key = format!("vary.\"{name}\".\"{k}\"");
+                        members.push((k.clone(), key.clone(), value_list(&key, list)?));
+                    }
+                    let n = members[0].2.len();
+                    if let Some((_, key, list)) = members.iter().find(|m| m.2.len() != n) {
+                        return Err(key_error(
+                            key,
+                            format!(
+                                "has {} values, but `{}` in the same group has {n}: a group's lists step together",
+                                list.len(),
+                                members[0].0
+                            ),
+                        ));
+                    }
+                    members
                 }
                 _ => {
-                    return Err(key_error(
-                        &key,
-                        format!("expected a list of values, found {}", v.type_str()),
-                    ));
+                    let key = format!("vary.\"{name}\"");
+                    vec![(name.clone(), key.clone(), value_list(&key, v)?)]
                 }
             };
-            if raw.set.contains_key(k) {
-                return Err(key_error(&key, "is also a fixed override in [set]".into()));
+            for (k, key, _) in &members {
+                if raw.set.contains_key(k) {
+                    return Err(key_error(key, "is also a fixed override in [set]".into()));
+                }
+                if keys.contains(k) {
+                    return Err(key_error(key, "is varied twice".into()));
+                }
             }
-            for value in &list {
+            // Each step of the dimension on the base case (a group's
+            // members together: the water must fit the tank it comes with).
+            for i in 0..members[0].2.len() {
                 let mut overrides = fixed.clone();
-                overrides.push(format!("{k}={}", value_text(value)));
-                try_case(&overrides).map_err(|e| key_error(&key, e.to_string()))?;
+                overrides.extend(
+                    members
+                        .iter()
+                        .map(|(k, _, list)| format!("{k}={}", value_text(&list[i]))),
+                );
+                try_case(&overrides).map_err(|e| {
+                    let key = if members.len() == 1 {
+                        members[0].1.clone()
+                    } else {
+                        format!("vary.\"{name}\" (value {})", i + 1)
+                    };
+                    key_error(&key, e.to_string())
+                })?;
             }
-            keys.push(k.clone());
-            values.push(list);
+            let mut dimension = Vec::new();
+            for (k, _, list) in members {
+                dimension.push(keys.len());
+                keys.push(k);
+                values.push(list);
+            }
+            dimensions.push(dimension);
         }
 
-        let count: usize = values.iter().map(Vec::len).product();
+        let lengths: Vec<usize> = dimensions.iter().map(|d| values[d[0]].len()).collect();
+        let count: usize = lengths.iter().product();
         let mut points = Vec::with_capacity(count);
         for index in 0..count {
             let mut rest = index;
             let mut chosen = vec![toml::Value::Boolean(false); keys.len()];
-            for j in (0..keys.len()).rev() {
-                chosen[j] = values[j][rest % values[j].len()].clone();
-                rest /= values[j].len();
+            for (dimension, &len) in dimensions.iter().zip(&lengths).rev() {
+                for &j in dimension {
+                    chosen[j] = values[j][rest % len].clone();
+                }
+                rest /= len;
             }
             let overrides = assignments(&fixed, &keys, &chosen);
             let case = try_case(&overrides).map_err(|e| {
@@ -753,7 +821,12 @@ impl<'a> Scorer<'a> {
                     .map(|x| x.1)
                     .collect();
                 let peak = (!peaks.is_empty()).then(|| rms(peaks));
-                let parts = vec![get("impact_speed"), get("mean_force"), peak];
+                let parts = vec![
+                    get("impact_speed"),
+                    get("mean_force"),
+                    get("peak_force"),
+                    peak,
+                ];
                 let present: Vec<f64> = parts.iter().flatten().copied().collect();
                 if present.is_empty() {
                     return Err("no figure to compare (no wedge, no pressure probe)".into());
@@ -1165,6 +1238,57 @@ finest = { "solver.l0" = 0.005, "solver.pressure_source" = "mixed" }
                 quoted(dir.join("points").join("1"))
             )
         );
+    }
+
+    #[test]
+    fn a_group_of_keys_steps_together() {
+        let text = r#"
+base = "cases/wedge45_drop.toml"
+reference = "fine"
+finest = { "tank.width" = 1.4, "solver.l0" = 0.02 }
+[vary]
+"solver.l0" = [0.04, 0.02]
+tank = { "tank.width" = [1.0, 1.4], "fluid_block.0.x_max" = [1.0, 1.4], "wedge.keel_x" = [0.5, 0.7] }
+"#;
+        let sweep = Sweep::parse(text, "s.toml", Path::new("no-such-folder")).expect("parses");
+        assert_eq!(sweep.keys.len(), 4);
+        assert_eq!(sweep.points.len(), 4);
+        let labels: Vec<Vec<String>> = sweep
+            .points
+            .iter()
+            .map(|p| p.values.iter().map(value_label).collect())
+            .collect();
+        assert_eq!(
+            labels,
+            [
+                ["0.04", "1.0", "1.0", "0.5"],
+                ["0.04", "1.4", "1.4", "0.7"],
+                ["0.02", "1.0", "1.0", "0.5"],
+                ["0.02", "1.4", "1.4", "0.7"]
+            ]
+        );
+        assert_eq!(sweep.finest, Some(3));
+        let case = &sweep.points[1].case;
+        assert_eq!(case.tank.width, 1.4);
+        assert_eq!(case.fluid_blocks[0].x_max, 1.4);
+        assert_eq!(case.wedge.as_ref().expect("a wedge").keel_x, 0.7);
+
+        // Lists of different lengths in one group are refused, naming the key.
+        let bad = text.replace("\"wedge.keel_x\" = [0.5, 0.7]", "\"wedge.keel_x\" = [0.5]");
+        let e = Sweep::parse(&bad, "s.toml", Path::new(".")).expect_err("unequal lengths");
+        let message = e.to_string();
+        assert!(
+            message.contains("vary.\"tank\".\"wedge.keel_x\""),
+            "{message}"
+        );
+        assert!(
+            message.contains("has 1 values") && message.contains("2"),
+            "{message}"
+        );
+        // A key varied alone and in a group is refused.
+        let twice = text.replace("\"solver.l0\" = [0.04, 0.02]", "\"tank.width\" = [1.2]");
+        let e = Sweep::parse(&twice, "s.toml", Path::new(".")).expect_err("twice");
+        assert!(e.to_string().contains("varied twice"), "{e}");
     }
 
     #[test]
