@@ -270,3 +270,20 @@ fn every_shipped_sweep_file_is_valid() {
     }
     assert!(checked >= 3, "{checked} sweep files");
 }
+
+/// The case `docs/benchmarks.md` times against MPS-Basic keeps its size:
+/// 231 fluid particles, as MPS-Basic's own dam break has.
+#[test]
+fn the_peer_benchmark_case_builds() {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("benches/peer_dam_break.toml");
+    let case = mps_lab::case::CaseFile::load(&path, &[]).expect("valid case");
+    let scene = mps_lab::case::build_scene(&case, "peer_dam_break.toml").expect("builds");
+    let p = &scene.setup.particles;
+    let fluid = p
+        .kind
+        .iter()
+        .filter(|k| **k == mps_lab::mps::ParticleKind::Fluid)
+        .count();
+    assert_eq!(fluid, 231);
+    assert_eq!(p.len(), 615);
+}
