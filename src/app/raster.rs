@@ -183,20 +183,23 @@ pub fn draw_particles(
     Drawn { range, visible }
 }
 
+/// The default case at l0 = 0.02 m, as the window would first draw it
+/// (for the drawing tests).
+#[cfg(test)]
+pub(super) fn default_frame() -> Frame {
+    let case = crate::case::CaseFile::parse(
+        crate::case::DEFAULT_CASE,
+        "default",
+        &["solver.l0=0.02".into()],
+    )
+    .expect("valid");
+    let run = crate::run::Run::new(case, "default").expect("builds");
+    Frame::of(&run)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    fn default_frame() -> Frame {
-        let case = crate::case::CaseFile::parse(
-            crate::case::DEFAULT_CASE,
-            "default",
-            &["solver.l0=0.02".into()],
-        )
-        .expect("valid");
-        let run = crate::run::Run::new(case, "default").expect("builds");
-        Frame::of(&run)
-    }
 
     fn pixel(rgba: &[u8], width: usize, x: usize, y: usize) -> [u8; 4] {
         let k = (y * width + x) * BYTES_PER_PIXEL;

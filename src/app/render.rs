@@ -626,14 +626,7 @@ mod tests {
 
     #[test]
     fn the_outline_traces_the_hull() {
-        let case = crate::case::CaseFile::parse(
-            crate::case::DEFAULT_CASE,
-            "default",
-            &["solver.l0=0.02".into()],
-        )
-        .expect("valid");
-        let run = crate::run::Run::new(case, "default").expect("builds");
-        let frame = Frame::of(&run);
+        let frame = raster::default_frame();
         let v = outline_vertices(&frame);
         // The hull's five corners: keel, chines, deck corners; a quad each.
         assert_eq!(v.positions.len(), 5 * 4);

@@ -1198,15 +1198,20 @@ finest = { "solver.l0" = 0.005, "solver.pressure_source" = "mixed" }
 "solver.pressure_source" = ["density", "mixed"]
 "#;
 
+    /// Each point's varied values, as tables show them.
+    fn point_labels(sweep: &Sweep) -> Vec<Vec<String>> {
+        sweep
+            .points
+            .iter()
+            .map(|p| p.values.iter().map(value_label).collect())
+            .collect()
+    }
+
     #[test]
     fn the_first_key_varies_slowest_and_finest_names_one_point() {
         let sweep = Sweep::parse(TEXT, "s.toml", Path::new("no-such-folder")).expect("parses");
         assert_eq!(sweep.base_source, "cases/dam_break.toml (embedded)");
-        let labels: Vec<Vec<String>> = sweep
-            .points
-            .iter()
-            .map(|p| p.values.iter().map(value_label).collect())
-            .collect();
+        let labels = point_labels(&sweep);
         assert_eq!(
             labels,
             [
@@ -1253,11 +1258,7 @@ tank = { "tank.width" = [1.0, 1.4], "fluid_block.0.x_max" = [1.0, 1.4], "wedge.k
         let sweep = Sweep::parse(text, "s.toml", Path::new("no-such-folder")).expect("parses");
         assert_eq!(sweep.keys.len(), 4);
         assert_eq!(sweep.points.len(), 4);
-        let labels: Vec<Vec<String>> = sweep
-            .points
-            .iter()
-            .map(|p| p.values.iter().map(value_label).collect())
-            .collect();
+        let labels = point_labels(&sweep);
         assert_eq!(
             labels,
             [
