@@ -259,8 +259,9 @@ fn the_written_case_repeats_the_run_exactly() {
     assert_eq!(probes(&first), probes(&second));
 }
 
-/// `--preset` sets l0, the Courant number and the PPE tolerance before
-/// `--set`; an unknown name is refused with the names allowed.
+/// `--preset` sets l0, the Courant number, the PPE tolerance and the time
+/// step's cap before `--set`; an unknown name is refused with the names
+/// allowed.
 #[test]
 fn a_preset_sets_the_solver_before_the_overrides() {
     let work = tempfile::tempdir().unwrap();
@@ -285,6 +286,7 @@ fn a_preset_sets_the_solver_before_the_overrides() {
         "--set comes after the preset: {case}"
     );
     assert!(case.contains("ppe_tolerance = 0.001\n"), "{case}");
+    assert!(case.contains("max_dt = 0.004\n"), "{case}");
 
     let output = mps_lab(&["--no-window", "--preset", "turbo"]);
     assert_eq!(output.status.code(), Some(2));

@@ -62,18 +62,21 @@ impl Preset {
 /// accuracy box). Chosen from the trade table (`docs/trade.md`): on the dam
 /// break and the 30° wedge the PPE tolerance moved the cost, not the
 /// answer, and Courant 0.4 cost least at the coarse spacing with the same
-/// error as 0.2 (those sweeps ran with `max_dt` = 2 ms, which Live takes;
-/// at 1 ms the cap, not the Courant number, sets its step). `mps-lab
-/// --bench-accuracy` measures each on the 45° drop.
+/// error as 0.2 (those sweeps ran with `max_dt` = 2 ms; at 1 ms the cap,
+/// not the Courant number, sets the step). Live caps Δt at 4 ms, which
+/// falling and a slow entry reach and a fast one does not (Courant 0.4
+/// sets it): the one preset that runs the 45° drop in real time here, at
+/// the cost of noisier probes. `mps-lab --bench-accuracy` measures each on
+/// the 45° drop.
 pub const PRESETS: [Preset; 4] = [
     Preset {
         name: "live",
-        label: "Live: l0 = 0.02 m, Courant 0.4, tolerance 1e-3, Δt ≤ 2 ms",
-        measured: "0.67× real time; force +1% of Fine, P1..P5 peaks -11..-43%",
+        label: "Live: l0 = 0.02 m, Courant 0.4, tolerance 1e-3, Δt ≤ 4 ms",
+        measured: "1.3× real time; force +2% of Fine, P1..P5 peaks -9..-36%, probe noise 0.5-1.0 q",
         l0: 0.02,
         courant: 0.4,
         ppe_tolerance: 1e-3,
-        max_dt: 2e-3,
+        max_dt: 4e-3,
     },
     Preset {
         name: "balanced",
