@@ -14,7 +14,7 @@ use serde::Serialize;
 use crate::case::{CaseError, CaseFile, PRESETS, Preset, build_scene};
 use crate::mps::{PhaseTimes, SimError, Simulation};
 use crate::run::{ProbeHistory, Run, RunError};
-use crate::signal;
+use crate::validation::{FineFigures, mean_over};
 
 /// One benchmark scene.
 #[derive(Clone, Debug)]
@@ -330,19 +330,6 @@ fn value_at(h: &ProbeHistory, col: usize, t: f64) -> f64 {
     a[col] + (b[col] - a[col]) * (t - a[0]) / (b[0] - a[0])
 }
 
-/// Time-weighted mean of column `col` over the steps ending in `from..=to`.
-fn mean_over(h: &ProbeHistory, col: usize, from: f64, to: f64) -> f64 {
-    let (mut sum, mut weight) = (0.0, 0.0);
-    for w in h.rows.windows(2) {
-        if (from..=to).contains(&w[1][0]) {
-            let dt = w[1][0] - w[0][0];
-            sum += w[1][col] * dt;
-            weight += dt;
-        }
-    }
-    sum / weight
-}
-
 /// Runs `cases/wedge45_drop.toml` with a preset on 2 threads.
 pub fn run_preset(preset: &Preset) -> Result<PresetResult, BenchError> {
     let mut overrides = preset.overrides();
@@ -363,19 +350,22 @@ pub fn run_preset(preset: &Preset) -> Result<PresetResult, BenchError> {
     let end = h.rows.last().expect("rows")[0];
     let ppe = run.ppe_summary();
     let summary = run.summary("completed");
-    let impact = summary.wedge.as_ref().and_then(|w| w.impact_time);
-    let impact_speed = summary
-        .wedge
-        .as_ref()
-        .and_then(|w| w.impact_velocity)
-        .unwrap_or(f64::NAN);
-    let times: Vec<f64> = h.rows.iter().map(|r| r[0]).collect();
-    let figure = |k: usize| {
-        let c = col(&format!("P{k}["));
-        let values: Vec<f64> = h.rows.iter().map(|r| r[c]).collect();
-        signal::noise_figure(&times, &values, run.case().output.noise_window)
-    };
-    let figures = [1, 2, 3, 4, 5].map(figure);
+    let wedge = summary.wedge.as_ref();
+    let figures = FineFigures::from_record(
+        h,
+        wedge.and_then(|w| w.impact_time),
+        wedge.and_then(|w| w.impact_velocity),
+        run.case().output.noise_window,
+    );
+    let impact_speed = figures.impact_speed.unwrap_or(f64::NAN);
+    let probes = [1, 2, 3, 4, 5].map(|k| {
+        figures
+            .probes
+            .iter()
+            .find(|(c, _)| c.starts_with(&format!("P{k}[")))
+            .map(|(_, f)| *f)
+            .unwrap_or_else(|| panic!("the 45° drop records P{k}"))
+    });
     Ok(PresetResult {
         preset: name.to_string(),
         l0: preset.l0,
@@ -390,9 +380,9 @@ pub fn run_preset(preset: &Preset) -> Result<PresetResult, BenchError> {
         mean_force: mean_over(h, f, 0.15, 0.25),
         mean_pressure: [1, 2, 3, 4, 5].map(|k| mean_over(h, col(&format!("P{k}[")), 0.12, 0.22)),
         impact_speed,
-        mean_force_after_impact: impact.map_or(f64::NAN, |t| mean_over(h, f, t, end)),
-        smoothed_peak: figures.map(|f| f.smoothed_max),
-        noise: figures.map(|f| f.noise),
+        mean_force_after_impact: figures.mean_force_after_impact.unwrap_or(f64::NAN),
+        smoothed_peak: probes.map(|f| f.smoothed_max),
+        noise: probes.map(|f| f.noise),
         pressure_scale: 0.5 * run.case().fluid.density * impact_speed * impact_speed,
     })
 }

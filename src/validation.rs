@@ -18,7 +18,7 @@ use glam::DVec2;
 use crate::case::CaseFile;
 use crate::mps::{ParticleKind, PressureCondition, Simulation};
 use crate::run::{ProbeHistory, is_noisy_quantity};
-use crate::signal::noise_figure;
+use crate::signal::{NoiseFigure, noise_figure};
 
 /// Why a measure could not be computed from a run's record.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -382,13 +382,30 @@ pub fn linear_fit(points: &[(f64, f64)]) -> (f64, f64) {
 pub struct FineFigures {
     /// Downward speed at impact, m/s (the summary's `wedge.impact_velocity`).
     pub impact_speed: Option<f64>,
-    /// Mean vertical fluid force after impact, N/m.
+    /// Time-weighted mean vertical fluid force from impact to the end, N/m
+    /// ([`mean_over`]).
     pub mean_force_after_impact: Option<f64>,
     /// Peak of the vertical fluid force's moving mean (over the noise
     /// window), N/m.
     pub peak_force: Option<f64>,
-    /// Smoothed peak of each pressure column, Pa: `(column, value)`.
-    pub probe_peaks: Vec<(String, f64)>,
+    /// Each pressure column's noise figure (its smoothed peak, noise and
+    /// window), Pa: `(column, figure)`.
+    pub probes: Vec<(String, NoiseFigure)>,
+}
+
+/// Time-weighted mean of column `col` over the steps ending in `from..=to`
+/// (NaN if none does): steps vary in length, and each sample stands for
+/// the step that ends at it.
+pub fn mean_over(h: &ProbeHistory, col: usize, from: f64, to: f64) -> f64 {
+    let (mut sum, mut weight) = (0.0, 0.0);
+    for w in h.rows.windows(2) {
+        if (from..=to).contains(&w[1][0]) {
+            let dt = w[1][0] - w[0][0];
+            sum += w[1][col] * dt;
+            weight += dt;
+        }
+    }
+    sum / weight
 }
 
 impl FineFigures {
@@ -401,38 +418,31 @@ impl FineFigures {
         noise_window: f64,
     ) -> Self {
         let force = history.columns.iter().position(|c| c.ends_with("_fy[N/m]"));
-        let mean_force_after_impact = force.zip(impact_time).and_then(|(f, t0)| {
-            let after: Vec<f64> = history
-                .rows
-                .iter()
-                .filter(|r| r[0] > t0)
-                .map(|r| r[f])
-                .collect();
-            (!after.is_empty()).then(|| after.iter().sum::<f64>() / after.len() as f64)
-        });
+        let end = history.rows.last().map_or(0.0, |r| r[0]);
+        let mean_force_after_impact = force
+            .zip(impact_time)
+            .map(|(f, t0)| mean_over(history, f, t0, end))
+            .filter(|m| m.is_finite());
         let times: Vec<f64> = history.rows.iter().map(|r| r[0]).collect();
         let peak_force = force.map(|f| {
             let values: Vec<f64> = history.rows.iter().map(|r| r[f]).collect();
             noise_figure(&times, &values, noise_window).smoothed_max
         });
-        let probe_peaks = history
+        let probes = history
             .columns
             .iter()
             .enumerate()
             .filter(|(_, c)| c.ends_with("[Pa]") && is_noisy_quantity(c))
             .map(|(k, c)| {
                 let values: Vec<f64> = history.rows.iter().map(|r| r[k]).collect();
-                (
-                    c.clone(),
-                    noise_figure(&times, &values, noise_window).smoothed_max,
-                )
+                (c.clone(), noise_figure(&times, &values, noise_window))
             })
             .collect();
         Self {
             impact_speed,
             mean_force_after_impact,
             peak_force,
-            probe_peaks,
+            probes,
         }
     }
 
@@ -458,9 +468,9 @@ impl FineFigures {
         {
             out.push(("peak_force".to_string(), d));
         }
-        for (column, a) in &self.probe_peaks {
-            if let Some((_, b)) = finest.probe_peaks.iter().find(|(c, _)| c == column)
-                && let Some(d) = relative(*a, *b)
+        for (column, a) in &self.probes {
+            if let Some((_, b)) = finest.probes.iter().find(|(c, _)| c == column)
+                && let Some(d) = relative(a.smoothed_max, b.smoothed_max)
             {
                 let name = column.split('[').next().unwrap_or(column);
                 out.push((format!("peak_{name}"), d));
@@ -519,18 +529,46 @@ mod tests {
     }
 
     #[test]
+    fn the_mean_force_after_impact_weights_each_step_by_its_length() {
+        // Impact at 1.5 s; then a 1 s step ending at 100 N/m and two 0.1 s
+        // steps at 400: time-weighted 150, not the rows' plain mean 300.
+        let h = history(
+            &["t[s]", "wedge_fy[N/m]", "P1[Pa]"],
+            vec![
+                vec![0.0, 0.0, 0.0],
+                vec![1.0, 0.0, 0.0],
+                vec![2.0, 100.0, 5.0],
+                vec![2.1, 400.0, 5.0],
+                vec![2.2, 400.0, 5.0],
+            ],
+        );
+        let f = FineFigures::from_record(&h, Some(1.5), Some(1.0), 1e-3);
+        let mean = f.mean_force_after_impact.expect("a mean");
+        assert!((mean - 150.0).abs() < 1e-9, "{mean}");
+        assert_eq!(f.probes.len(), 1);
+        assert_eq!(f.probes[0].1.smoothed_max, 5.0);
+        // No impact: no mean.
+        let none = FineFigures::from_record(&h, None, None, 1e-3);
+        assert_eq!(none.mean_force_after_impact, None);
+    }
+
+    #[test]
     fn fine_differences_are_relative() {
+        let peak = |smoothed_max| NoiseFigure {
+            smoothed_max,
+            ..NoiseFigure::default()
+        };
         let a = FineFigures {
             impact_speed: Some(1.1),
             mean_force_after_impact: Some(90.0),
             peak_force: Some(300.0),
-            probe_peaks: vec![("P1[Pa]".into(), 200.0)],
+            probes: vec![("P1[Pa]".into(), peak(200.0))],
         };
         let b = FineFigures {
             impact_speed: Some(1.0),
             mean_force_after_impact: Some(100.0),
             peak_force: Some(400.0),
-            probe_peaks: vec![("P1[Pa]".into(), 100.0)],
+            probes: vec![("P1[Pa]".into(), peak(100.0))],
         };
         let d = a.differences(&b);
         let names: Vec<&str> = d.iter().map(|x| x.0.as_str()).collect();

@@ -657,26 +657,27 @@ fn status_section(ui: &mut egui::Ui, p: &PanelParams, state: &PanelState) {
     }
 }
 
-/// The history's `(t, column)` points for drawing, each peak kept.
-fn series(run: &RunHandle, column: usize) -> Vec<[f64; 2]> {
+/// The history's times and `column`'s values.
+fn column_series(run: &RunHandle, column: usize) -> (Vec<f64>, Vec<f64>) {
     let rows = &run.history().rows;
-    let times: Vec<f64> = rows.iter().map(|r| r[0]).collect();
-    let values: Vec<f64> = rows
+    let times = rows.iter().map(|r| r[0]).collect();
+    let values = rows
         .iter()
         .map(|r| r.get(column).copied().unwrap_or(0.0))
         .collect();
+    (times, values)
+}
+
+/// The history's `(t, column)` points for drawing, each peak kept.
+fn series(run: &RunHandle, column: usize) -> Vec<[f64; 2]> {
+    let (times, values) = column_series(run, column);
     min_max_points(&times, &values, PLOT_BUCKETS)
 }
 
 /// The column's centred moving mean over the case's noise window (smoothed
 /// over every row, then thinned for drawing).
 fn smoothed_series(run: &RunHandle, column: usize) -> Vec<[f64; 2]> {
-    let rows = &run.history().rows;
-    let times: Vec<f64> = rows.iter().map(|r| r[0]).collect();
-    let values: Vec<f64> = rows
-        .iter()
-        .map(|r| r.get(column).copied().unwrap_or(0.0))
-        .collect();
+    let (times, values) = column_series(run, column);
     let smoothed = moving_mean(&times, &values, run.case().output.noise_window);
     min_max_points(&times, &smoothed, PLOT_BUCKETS)
 }
