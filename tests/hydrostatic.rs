@@ -105,3 +105,57 @@ fn hydrostatic_tank_settles_at_1_ms() {
 fn hydrostatic_tank_settles_at_0_25_ms() {
     settles_to_rho_g_h(2.5e-4);
 }
+
+/// Bottom-centre pressure over `ρgH`, in 20 ms bins over the first 0.4 s,
+/// of the tank with the wedge cases' artificial sound speed (c = 20 m/s)
+/// and the given `[fluid] initial_pressure`.
+fn bottom_pressure_at_c_20(initial_pressure: &str) -> Vec<f64> {
+    let case = CaseFile::load(
+        "cases/hydrostatic.toml".as_ref(),
+        &[
+            common::TWO_THREADS.to_string(),
+            "solver.sound_speed=20".to_string(),
+            format!("fluid.initial_pressure=\"{initial_pressure}\""),
+            "case.end_time=0.4".to_string(),
+        ],
+    )
+    .expect("case loads");
+    let scale = case.fluid.density * case.fluid.gravity * case.fluid_blocks[0].y_max;
+    let mut run = Run::new(case, "cases/hydrostatic.toml").expect("scene builds");
+    while !run.finished() {
+        run.step().expect("step succeeds");
+    }
+    let history = run.history();
+    let column = history.column("p_bottom").expect("p_bottom probe");
+    let mut bins = vec![(0.0, 0usize); 20];
+    for r in history.rows.iter().skip(1) {
+        let k = ((r[0] / 0.02) as usize).min(19);
+        bins[k].0 += r[column] / scale;
+        bins[k].1 += 1;
+    }
+    bins.iter().map(|(s, n)| s / *n as f64).collect()
+}
+
+/// With c = 20 m/s a column started at zero pressure is dropped onto the
+/// floor by gravity and rings at its quarter-wave period `4H/c` (60 ms
+/// here); started at `ρg(H - y)`, pre-compressed to the equation of
+/// state, it stays put. Measured: from zero the bins swing 0.55-1.59 ρgH;
+/// hydrostatic, 0.97-1.00.
+#[test]
+fn a_hydrostatic_start_does_not_ring_at_c_20() {
+    let still = bottom_pressure_at_c_20("hydrostatic");
+    let ringing = bottom_pressure_at_c_20("zero");
+    println!("hydrostatic start: {still:.2?}\nzero start:        {ringing:.2?}");
+    for (k, b) in still.iter().enumerate() {
+        assert!(
+            (b - 1.0).abs() < 0.05,
+            "hydrostatic start, bin {k} (from {} ms): bottom at {b:.3} of rho g H",
+            20 * k
+        );
+    }
+    let swing = ringing.iter().fold(0.0f64, |m, b| m.max((b - 1.0).abs()));
+    assert!(
+        swing > 0.3,
+        "the zero start must ring for this check to mean anything: {swing:.2}"
+    );
+}

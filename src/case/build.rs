@@ -2,10 +2,11 @@
 
 use glam::DVec2;
 
-use super::{CaseError, CaseFile, MotionType, ProbeType};
+use super::{CaseError, CaseFile, InitialPressure, MotionType, ProbeType};
 use crate::mps::probes::{Probe, ProbeKind};
 use crate::mps::{
-    Aabb, BodyMotion, FluidProperties, ParticleKind, Particles, RigidBody, SimulationSetup, Wedge,
+    Aabb, BodyMotion, FluidProperties, ParticleKind, Particles, PressureCondition, RigidBody,
+    SimulationSetup, Wedge, kernel::vertical_strain_sensitivity,
 };
 
 /// A case turned into particles and probes, ready to simulate.
@@ -118,6 +119,17 @@ pub fn build_scene(case: &CaseFile, file: &str) -> Result<Scene, CaseError> {
         }
     }
 
+    if case.fluid.initial_pressure == InitialPressure::Hydrostatic {
+        start_hydrostatic(
+            &mut particles,
+            l0,
+            case.fluid.density * case.fluid.gravity,
+            case.fluid.gravity,
+            s.sound_speed,
+            s.radius_number_density * l0,
+        );
+    }
+
     // The wedge.
     let mut top = height;
     let body = wedge.map(|(w, geometry, keel)| {
@@ -225,6 +237,88 @@ pub fn build_scene(case: &CaseFile, file: &str) -> Result<Scene, CaseError> {
     })
 }
 
+/// Starts the fluid of a freshly built tank in still-water equilibrium
+/// (`[fluid] initial_pressure = "hydrostatic"`).
+///
+/// Each lattice column of fluid (particles sharing an `x`) from its lowest
+/// particle's bottom `y_b` to its highest one's top `y_b + H` is given, at
+/// the height `z` above `y_b` it was generated at, the weight of the water
+/// above it, `P = ρg (H - z)`, and is squeezed to the compression that
+/// pressure has under the equation of state the solver uses, so that the
+/// density part of the pressure source (target `n0 (1 + P/(ρc²))`,
+/// `pressure_equation::compressibility`) finds it at rest: the strain at
+/// `z` is `ε = g (H - z)/(c² S)`, with `S` the lattice number density's
+/// response to a vertical squeeze ([`vertical_strain_sensitivity`]), so
+/// the particle moves to `y_b + z - g (H z - z²/2)/(c² S)`. Particles keep
+/// the pressure of where they were generated: the mass above them is
+/// unchanged. With water's sound speed the squeeze is below 1e-5 `l0`.
+///
+/// Wall particles in the pressure equation take `ρg` times their depth
+/// below the top of the nearest fluid column (0 above it). A column's top
+/// is its own highest particle, so fluid under a body that starts in the
+/// water gets the depth below the hull, not below the open surface.
+fn start_hydrostatic(
+    particles: &mut Particles,
+    l0: f64,
+    weight_density: f64,
+    gravity: f64,
+    sound_speed: f64,
+    number_density_radius: f64,
+) {
+    use std::collections::BTreeMap;
+    let column = |x: f64| (x / l0).floor() as i64;
+    // Column -> (bottom, top) of its fluid, m.
+    let mut columns: BTreeMap<i64, (f64, f64)> = BTreeMap::new();
+    for (kind, p) in particles.kind.iter().zip(&particles.position) {
+        if *kind == ParticleKind::Fluid {
+            let e = columns
+                .entry(column(p.x))
+                .or_insert((f64::INFINITY, f64::NEG_INFINITY));
+            e.0 = e.0.min(p.y - 0.5 * l0);
+            e.1 = e.1.max(p.y + 0.5 * l0);
+        }
+    }
+    let squeeze = if sound_speed > 0.0 {
+        gravity / (sound_speed * sound_speed * vertical_strain_sensitivity(l0, number_density_radius))
+    } else {
+        0.0
+    };
+    let nearest = |c: i64| {
+        let above = columns.range(c..).next();
+        let below = columns.range(..c).next_back();
+        match (below, above) {
+            (Some(b), Some(a)) => {
+                if c - b.0 <= a.0 - c {
+                    *b.1
+                } else {
+                    *a.1
+                }
+            }
+            (Some(x), None) | (None, Some(x)) => *x.1,
+            (None, None) => (0.0, 0.0),
+        }
+    };
+    for i in 0..particles.len() {
+        let p = particles.position[i];
+        let pressure = match particles.kind[i] {
+            ParticleKind::Fluid => {
+                let (bottom, top) = columns[&column(p.x)];
+                let (depth, z) = (top - bottom, p.y - bottom);
+                particles.position[i].y = bottom + z - squeeze * (depth * z - 0.5 * z * z);
+                weight_density * (depth - z)
+            }
+            ParticleKind::Wall => weight_density * (nearest(column(p.x)).1 - p.y).max(0.0),
+            _ => continue,
+        };
+        particles.pressure[i] = pressure;
+        particles.solved_pressure[i] = pressure;
+        if pressure > 0.0 {
+            // So that probes read the start (the first step re-detects).
+            particles.condition[i] = PressureCondition::Interior;
+        }
+    }
+}
+
 /// Signed distance of a body-frame point (m) inside the wedge's hull, m
 /// (positive inside, negative outside; exact near the faces): the V-bottom,
 /// the vertical sides and the deck ([`Wedge::depths`]).
@@ -291,5 +385,77 @@ mod tests {
             .filter(|(i, _)| n[*i] < constants.laplacian.n0 - 1e-9)
             .count();
         assert!(holes > 0, "the check must see a missing layer");
+    }
+
+    /// The hydrostatic start: every fluid particle carries the weight of
+    /// the water above it, and the column is squeezed so that the number
+    /// density the pressure source sees is the equation of state's,
+    /// `n = n0 (1 + P/(ρc²))`, at every interior particle.
+    #[test]
+    fn hydrostatic_start_matches_the_equation_of_state() {
+        let text = include_str!("../../cases/hydrostatic.toml");
+        let c = 20.0;
+        let overrides = [
+            "fluid.initial_pressure=\"hydrostatic\"".to_string(),
+            format!("solver.sound_speed={c}"),
+        ];
+        let case = CaseFile::parse(text, "hydrostatic", &overrides).expect("case");
+        let zero = CaseFile::parse(text, "hydrostatic", &[]).expect("case");
+        let scene = build_scene(&case, "hydrostatic").expect("scene");
+        let flat = build_scene(&zero, "hydrostatic").expect("scene");
+        let p = &scene.setup.particles;
+        let (rho, g) = (case.fluid.density, case.fluid.gravity);
+        let depth = case.fluid_blocks[0].y_max;
+        let l0 = case.solver.l0;
+        let radius = case.solver.radius_number_density * l0;
+        let constants = KernelConstants::new(l0, radius, case.solver.radius_laplacian * l0);
+        let positions = &p.position;
+        let mut grid = CellGrid::new(scene.setup.domain, constants.max_radius());
+        grid.rebuild(positions);
+        let mut list = NeighbourList::default();
+        grid.neighbour_list(positions, constants.max_radius(), &mut list);
+        let mut n = vec![0.0; positions.len()];
+        number_density(positions, &list, radius, |_| true, &mut n);
+        let n0 = constants.number_density.n0;
+        let mut checked = 0;
+        for i in 0..p.len() {
+            let generated = flat.setup.particles.position[i];
+            if p.kind[i] != ParticleKind::Fluid {
+                assert_eq!(p.position[i], generated, "solids stay where they were");
+                continue;
+            }
+            assert_eq!(p.position[i].x, generated.x);
+            // The weight of the water above the particle where it was generated.
+            let expected = rho * g * (depth - generated.y);
+            assert!((p.pressure[i] - expected).abs() < 1e-9 * expected.max(1.0));
+            assert_eq!(p.solved_pressure[i], p.pressure[i]);
+            assert!(p.position[i].y <= generated.y);
+            // Interior: away from the floor, the walls and the surface.
+            let x = p.position[i].x;
+            if generated.y > 3.0 * l0 && generated.y < depth - 3.0 * l0 && x > 3.0 * l0 && x < 0.4 - 3.0 * l0 {
+                let want = p.pressure[i] / (rho * c * c);
+                let got = n[i] / n0 - 1.0;
+                assert!(
+                    (got - want).abs() < 0.03 * want,
+                    "at y = {:.3}: n/n0 - 1 = {got:.3e}, the equation of state's {want:.3e}",
+                    generated.y
+                );
+                checked += 1;
+            }
+        }
+        assert!(checked > 500, "{checked} interior particles");
+        // The squeeze at the top particle: g (H z - z²/2)/(c² S), 0.8 mm here.
+        let top = |s: &Scene| {
+            s.setup.particles.position.iter().zip(&s.setup.particles.kind)
+                .filter(|(_, k)| **k == ParticleKind::Fluid)
+                .map(|(x, _)| x.y)
+                .fold(f64::NEG_INFINITY, f64::max)
+        };
+        let sink = top(&flat) - top(&scene);
+        let s = vertical_strain_sensitivity(l0, radius);
+        let z = depth - 0.5 * l0;
+        let expected = g / (c * c * s) * (depth * z - 0.5 * z * z);
+        assert!((sink - expected).abs() < 1e-12, "{sink} against {expected}");
+        assert!(sink > 0.05 * l0);
     }
 }

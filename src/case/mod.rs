@@ -267,6 +267,11 @@ pub struct FluidSection {
     pub kinematic_viscosity: f64,
     /// Gravitational acceleration g, m/s², acting along -y.
     pub gravity: f64,
+    /// The water's pressure at t = 0: `zero` (the source paper's start, at
+    /// rest and unloaded) or `hydrostatic` (`ρ g` times the depth below its
+    /// lattice column's top, with the column compressed as the equation of
+    /// state of `solver.sound_speed` says; docs/pressure.md).
+    pub initial_pressure: InitialPressure,
 }
 
 impl Default for FluidSection {
@@ -275,8 +280,22 @@ impl Default for FluidSection {
             density: 1000.0,
             kinematic_viscosity: 0.0,
             gravity: 9.81,
+            initial_pressure: InitialPressure::Zero,
         }
     }
+}
+
+/// `[fluid] initial_pressure`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum InitialPressure {
+    /// Every particle starts at `P = 0`: gravity loads the column in the
+    /// first steps (with an artificial sound speed it then rings at `4H/c`).
+    Zero,
+    /// Each fluid particle starts at `ρ g (h_top - h)` of its lattice column
+    /// and the column is pre-compressed to match (see
+    /// `case::build::start_hydrostatic`).
+    Hydrostatic,
 }
 
 /// `[solver]`: `l0` and the method's settings, the solver's own struct
