@@ -83,6 +83,8 @@ pub fn draw(path: &Path, sweep: &Sweep, rows: &[Row]) -> Result<(), String> {
         .configure_mesh()
         .x_desc("wall time of the stepping, s (log)")
         .y_desc("error (log)")
+        .x_label_formatter(&|v| tick_label(*v))
+        .y_label_formatter(&|v| tick_label(*v))
         .label_style((FAMILY, 15))
         .axis_desc_style((FAMILY, 17))
         .light_line_style(RGBColor(235, 235, 235))
@@ -191,4 +193,25 @@ pub fn draw(path: &Path, sweep: &Sweep, rows: &[Row]) -> Result<(), String> {
         }
     }
     root.present().map_err(|e| e.to_string())
+}
+
+/// An axis tick's value to three significant digits, without the
+/// round-off a log axis leaves in it (0.6000000000000001 reads 0.6).
+fn tick_label(v: f64) -> String {
+    format!("{v:.2e}")
+        .parse::<f64>()
+        .map_or_else(|_| v.to_string(), |r| r.to_string())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn tick_labels_drop_the_round_off() {
+        assert_eq!(tick_label(0.6000000000000001), "0.6");
+        assert_eq!(tick_label(0.1 * 3.0), "0.3");
+        assert_eq!(tick_label(20.0), "20");
+        assert_eq!(tick_label(0.012345), "0.0123");
+    }
 }
