@@ -279,7 +279,8 @@ fn start_hydrostatic(
         }
     }
     let squeeze = if sound_speed > 0.0 {
-        gravity / (sound_speed * sound_speed * vertical_strain_sensitivity(l0, number_density_radius))
+        gravity
+            / (sound_speed * sound_speed * vertical_strain_sensitivity(l0, number_density_radius))
     } else {
         0.0
     };
@@ -392,6 +393,7 @@ mod tests {
     /// density the pressure source sees is the equation of state's,
     /// `n = n0 (1 + P/(ρc²))`, at every interior particle.
     #[test]
+    #[allow(clippy::needless_range_loop)] // one index into four arrays
     fn hydrostatic_start_matches_the_equation_of_state() {
         let text = include_str!("../../cases/hydrostatic.toml");
         let c = 20.0;
@@ -432,7 +434,11 @@ mod tests {
             assert!(p.position[i].y <= generated.y);
             // Interior: away from the floor, the walls and the surface.
             let x = p.position[i].x;
-            if generated.y > 3.0 * l0 && generated.y < depth - 3.0 * l0 && x > 3.0 * l0 && x < 0.4 - 3.0 * l0 {
+            if generated.y > 3.0 * l0
+                && generated.y < depth - 3.0 * l0
+                && x > 3.0 * l0
+                && x < 0.4 - 3.0 * l0
+            {
                 let want = p.pressure[i] / (rho * c * c);
                 let got = n[i] / n0 - 1.0;
                 assert!(
@@ -446,7 +452,11 @@ mod tests {
         assert!(checked > 500, "{checked} interior particles");
         // The squeeze at the top particle: g (H z - z²/2)/(c² S), 0.8 mm here.
         let top = |s: &Scene| {
-            s.setup.particles.position.iter().zip(&s.setup.particles.kind)
+            s.setup
+                .particles
+                .position
+                .iter()
+                .zip(&s.setup.particles.kind)
                 .filter(|(_, k)| **k == ParticleKind::Fluid)
                 .map(|(x, _)| x.y)
                 .fold(f64::NEG_INFINITY, f64::max)
