@@ -19,7 +19,7 @@ use egui_plot::{Legend, Line, Plot, PlotPoints};
 use super::render::{COLOUR_BAR_HEIGHT, ColourField, ColourSettings, SceneView, viridis};
 use super::worker::RunHandle;
 use super::{DropRequest, SceneRebuilt, SimClock, SimCommand, SimRun, SimStatus};
-use crate::case::{CaseFile, MotionType};
+use crate::case::{CaseFile, InitialPressure, MotionType};
 use crate::mps::{LaplacianModel, LiveSettings, PressureSource, SurfaceDetection};
 use crate::run::Run;
 use crate::signal::{min_max_points, moving_mean};
@@ -56,6 +56,10 @@ pub struct PanelState {
     pub laplacian: LaplacianModel,
     /// Free-surface detection (applies on reset).
     pub surface_detection: SurfaceDetection,
+    /// Artificial sound speed, m/s (applies on reset).
+    pub sound_speed: f64,
+    /// The water's pressure at the start (applies on reset).
+    pub initial_pressure: InitialPressure,
     /// Write VTK snapshots.
     pub vtk_enabled: bool,
     /// VTK interval, s.
@@ -91,6 +95,8 @@ impl PanelState {
             pressure_source: PressureSource::default(),
             laplacian: LaplacianModel::default(),
             surface_detection: SurfaceDetection::default(),
+            sound_speed: 0.0,
+            initial_pressure: InitialPressure::Zero,
             vtk_enabled: false,
             vtk_interval: 0.01,
             vtk_dir: None,
@@ -124,6 +130,8 @@ impl PanelState {
         self.pressure_source = case.solver.pressure_source;
         self.laplacian = case.solver.laplacian;
         self.surface_detection = case.solver.surface_detection;
+        self.sound_speed = case.solver.sound_speed;
+        self.initial_pressure = case.fluid.initial_pressure;
     }
 
     /// The running case with the live settings folded in (what "Save case" writes).
@@ -533,6 +541,40 @@ fn solver_section(ui: &mut egui::Ui, p: &mut PanelParams, state: &mut PanelState
                         );
                     }
                 });
+            ui.add(
+                egui::Slider::new(&mut state.sound_speed, 5.0..=2000.0)
+                    .logarithmic(true)
+                    // A case's 0 (incompressible) stays 0 until the slider is moved.
+                    .clamping(egui::SliderClamping::Edits)
+                    .text("sound speed c [m/s] (applies on reset)"),
+            )
+            .on_hover_text(
+                "Artificial compressibility: the wedge cases use 20-40 m/s; water's \
+                 1490 m/s makes the term vanish (docs/pressure.md)",
+            );
+            egui::ComboBox::from_label("Start (applies on reset)")
+                .selected_text(format!("{:?}", state.initial_pressure))
+                .show_ui(ui, |ui| {
+                    for (value, hover) in [
+                        (
+                            InitialPressure::Zero,
+                            "P = 0 at t = 0 (the paper): with a low sound speed the \
+                             column rings at 4H/c",
+                        ),
+                        (
+                            InitialPressure::Hydrostatic,
+                            "rho g (H - y), the column pre-compressed to the sound speed's \
+                             equation of state",
+                        ),
+                    ] {
+                        ui.selectable_value(
+                            &mut state.initial_pressure,
+                            value,
+                            format!("{value:?}"),
+                        )
+                        .on_hover_text(hover);
+                    }
+                });
             if ui.button("Apply and reset").clicked() {
                 let mut case = state.case_with_live(&p.run.0);
                 case.solver.l0 = state.l0;
@@ -541,6 +583,8 @@ fn solver_section(ui: &mut egui::Ui, p: &mut PanelParams, state: &mut PanelState
                 case.solver.pressure_source = state.pressure_source;
                 case.solver.laplacian = state.laplacian;
                 case.solver.surface_detection = state.surface_detection;
+                case.solver.sound_speed = state.sound_speed;
+                case.fluid.initial_pressure = state.initial_pressure;
                 load_modified(p, state, case);
             }
         });
