@@ -123,6 +123,7 @@ pub fn build_scene(case: &CaseFile, file: &str) -> Result<Scene, CaseError> {
         start_hydrostatic(
             &mut particles,
             l0,
+            width,
             case.fluid.density * case.fluid.gravity,
             case.fluid.gravity,
             s.sound_speed,
@@ -251,15 +252,19 @@ pub fn build_scene(case: &CaseFile, file: &str) -> Result<Scene, CaseError> {
 /// response to a vertical squeeze ([`vertical_strain_sensitivity`]), so
 /// the particle moves to `y_b + z - g (H z - z²/2)/(c² S)`. Particles keep
 /// the pressure of where they were generated: the mass above them is
-/// unchanged. With water's sound speed the squeeze is below 1e-5 `l0`.
+/// unchanged. With water's sound speed the squeeze is about a micrometre
+/// for a metre of water.
 ///
 /// Wall particles in the pressure equation take `ρg` times their depth
-/// below the top of the nearest fluid column (0 above it). A column's top
-/// is its own highest particle, so fluid under a body that starts in the
-/// water gets the depth below the hull, not below the open surface.
+/// below the top of the fluid column at their `x` (floor walls) or of the
+/// column next to them (side walls, `x` outside `0..width`); 0 above it,
+/// and 0 where that column is dry. A column's top is its own highest particle, so
+/// fluid under a body that starts in the water gets the depth below the
+/// hull, not below the open surface.
 fn start_hydrostatic(
     particles: &mut Particles,
     l0: f64,
+    width: f64,
     weight_density: f64,
     gravity: f64,
     sound_speed: f64,
@@ -284,20 +289,17 @@ fn start_hydrostatic(
     } else {
         0.0
     };
-    let nearest = |c: i64| {
-        let above = columns.range(c..).next();
-        let below = columns.range(..c).next_back();
-        match (below, above) {
-            (Some(b), Some(a)) => {
-                if c - b.0 <= a.0 - c {
-                    *b.1
-                } else {
-                    *a.1
-                }
-            }
-            (Some(x), None) | (None, Some(x)) => *x.1,
-            (None, None) => (0.0, 0.0),
-        }
+    // The water level a wall particle at `x` sees, m (None: dry): a side
+    // wall's (x outside the tank) is that of the column next to it.
+    let level_at = |x: f64| {
+        let c = if x < 0.0 {
+            column(0.5 * l0)
+        } else if x > width {
+            column(width - 0.5 * l0)
+        } else {
+            column(x)
+        };
+        columns.get(&c).map(|e| e.1)
     };
     for i in 0..particles.len() {
         let p = particles.position[i];
@@ -308,7 +310,9 @@ fn start_hydrostatic(
                 particles.position[i].y = bottom + z - squeeze * (depth * z - 0.5 * z * z);
                 weight_density * (depth - z)
             }
-            ParticleKind::Wall => weight_density * (nearest(column(p.x)).1 - p.y).max(0.0),
+            ParticleKind::Wall => {
+                level_at(p.x).map_or(0.0, |level| weight_density * (level - p.y).max(0.0))
+            }
             _ => continue,
         };
         particles.pressure[i] = pressure;
@@ -424,6 +428,13 @@ mod tests {
             let generated = flat.setup.particles.position[i];
             if p.kind[i] != ParticleKind::Fluid {
                 assert_eq!(p.position[i], generated, "solids stay where they were");
+                if p.kind[i] == ParticleKind::Wall {
+                    let expected = rho * g * (depth - generated.y).max(0.0);
+                    assert!(
+                        (p.pressure[i] - expected).abs() < 1e-9,
+                        "wall at {generated}"
+                    );
+                }
                 continue;
             }
             assert_eq!(p.position[i].x, generated.x);
@@ -467,5 +478,38 @@ mod tests {
         let expected = g / (c * c * s) * (depth * z - 0.5 * z * z);
         assert!((sink - expected).abs() < 1e-12, "{sink} against {expected}");
         assert!(sink > 0.05 * l0);
+    }
+
+    /// A dam break's floor is wet under the column only: the walls under
+    /// the dry floor and the far wall start at 0, the near wall at the
+    /// column's depth.
+    #[test]
+    fn hydrostatic_start_leaves_a_dry_floor_at_zero() {
+        let text = include_str!("../../cases/dam_break.toml");
+        let overrides = ["fluid.initial_pressure=\"hydrostatic\"".to_string()];
+        let case = CaseFile::parse(text, "dam_break", &overrides).expect("case");
+        let scene = build_scene(&case, "dam_break").expect("scene");
+        let p = &scene.setup.particles;
+        let block = &case.fluid_blocks[0];
+        let weight = case.fluid.density * case.fluid.gravity;
+        let (mut wet, mut dry) = (0, 0);
+        for (i, kind) in p.kind.iter().enumerate() {
+            let x = p.position[i];
+            // The floor, and the walls below the column's top.
+            if *kind != ParticleKind::Wall || x.y > block.y_max {
+                continue;
+            }
+            if x.x < block.x_max {
+                assert!((p.pressure[i] - weight * (block.y_max - x.y)).abs() < 1e-6);
+                wet += 1;
+            } else if x.x > block.x_max + case.solver.l0 {
+                assert_eq!(p.pressure[i], 0.0, "dry floor or far wall at {x}");
+                dry += 1;
+            }
+        }
+        assert!(
+            wet > 5 && dry > 5,
+            "{wet} wet and {dry} dry floor particles"
+        );
     }
 }
