@@ -28,6 +28,9 @@ pub enum ColourField {
     /// Pressure, Pa.
     #[default]
     Pressure,
+    /// Pressure less the still water's `ρ g (h0 - y)`, Pa: what the motion
+    /// adds (the slamming load under a wedge), without the depth gradient.
+    DynamicPressure,
     /// Speed |u|, m/s.
     Speed,
     /// Particle number density over its lattice value, n/n0.
@@ -38,8 +41,9 @@ pub enum ColourField {
 
 impl ColourField {
     /// Every field, in panel order.
-    pub const ALL: [ColourField; 4] = [
+    pub const ALL: [ColourField; 5] = [
         ColourField::Pressure,
+        ColourField::DynamicPressure,
         ColourField::Speed,
         ColourField::NumberDensity,
         ColourField::FreeSurface,
@@ -49,6 +53,7 @@ impl ColourField {
     pub fn label(self) -> &'static str {
         match self {
             ColourField::Pressure => "Pressure",
+            ColourField::DynamicPressure => "Pressure - ρg(h0 - y)",
             ColourField::Speed => "Velocity magnitude",
             ColourField::NumberDensity => "Number density n/n0",
             ColourField::FreeSurface => "Free-surface flag",
@@ -58,7 +63,7 @@ impl ColourField {
     /// Unit shown on the colour bar.
     pub fn unit(self) -> &'static str {
         match self {
-            ColourField::Pressure => "Pa",
+            ColourField::Pressure | ColourField::DynamicPressure => "Pa",
             ColourField::Speed => "m/s",
             ColourField::NumberDensity => "-",
             ColourField::FreeSurface => "",
@@ -70,6 +75,9 @@ impl ColourField {
         let p = &frame.particles;
         match self {
             ColourField::Pressure => p.pressure[i],
+            ColourField::DynamicPressure => {
+                p.pressure[i] - frame.weight_density * (frame.water_level - p.position[i].y)
+            }
             ColourField::Speed => p.velocity[i].length(),
             ColourField::NumberDensity => {
                 let n0 = frame.n0;
@@ -641,6 +649,21 @@ mod tests {
             .map(|p| Vec2::new(p[0], p[1]).distance(keel))
             .fold(f32::INFINITY, f32::min);
         assert!(nearest < 0.02, "{nearest}");
+    }
+
+    /// In still water at its hydrostatic pressure the dynamic field is 0.
+    #[test]
+    fn dynamic_pressure_takes_the_still_water_away() {
+        let mut frame = raster::default_frame();
+        // The default case's still water: 0.48 m deep, ρg = 1000 · 9.81.
+        assert!((frame.water_level - 0.48).abs() < 1e-12);
+        assert!((frame.weight_density - 9810.0).abs() < 1e-9);
+        for i in 0..frame.particles.len() {
+            frame.particles.pressure[i] = 9810.0 * (0.48 - frame.particles.position[i].y) + 5.0;
+            let dynamic = ColourField::DynamicPressure.value(&frame, i);
+            assert!((dynamic - 5.0).abs() < 1e-9, "{dynamic}");
+        }
+        assert!(!frame.particles.is_empty());
     }
 
     #[test]

@@ -37,6 +37,11 @@ pub struct Frame {
     pub l0: f64,
     /// Number density of the full lattice, n0.
     pub n0: f64,
+    /// Still-water level of the case, m (the hydrostatic reference of
+    /// the dynamic-pressure colouring).
+    pub water_level: f64,
+    /// `ρ g`, N/m³.
+    pub weight_density: f64,
     /// The last step's statistics.
     pub last: Option<StepStats>,
     /// The live settings in force.
@@ -72,6 +77,8 @@ impl Frame {
             body: sim.body().cloned(),
             l0: sim.l0(),
             n0: sim.constants().number_density.n0,
+            water_level: run.water_level(),
+            weight_density: sim.fluid().density * sim.fluid().gravity.length(),
             last: run.last_stats().copied(),
             live: sim.live_settings(),
             removed_fluid: sim.removed_fluid(),
