@@ -110,6 +110,9 @@ impl Frame {
         self.steps = sim.steps();
         self.l0 = sim.l0();
         self.n0 = sim.constants().number_density.n0;
+        // A rebuild may bring another case's water.
+        self.water_level = run.water_level();
+        self.weight_density = sim.fluid().density * sim.fluid().gravity.length();
         self.last = run.last_stats().copied();
         self.live = sim.live_settings();
         self.removed_fluid = sim.removed_fluid();
@@ -591,3 +594,27 @@ fn renice_solver_threads(nice: i32) {
 
 #[cfg(not(target_os = "linux"))]
 fn renice_solver_threads(_nice: i32) {}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A frame reused for another case's run takes that run's water.
+    #[test]
+    fn capture_takes_the_new_runs_water() {
+        let mut frame = super::super::raster::default_frame();
+        assert!((frame.water_level - 0.48).abs() < 1e-12);
+        let case = crate::case::CaseFile::parse(
+            include_str!("../../cases/hydrostatic.toml"),
+            "hydrostatic",
+            &["fluid.gravity=5.0".into()],
+        )
+        .expect("valid");
+        let run = Run::new(case, "hydrostatic").expect("builds");
+        frame.capture(&run, 7, 1);
+        assert!((frame.water_level - 0.3).abs() < 1e-12);
+        assert!((frame.weight_density - 5000.0).abs() < 1e-9);
+        assert_eq!(frame.particles.len(), run.sim().particles().len());
+        assert_eq!((frame.serial, frame.generation), (7, 1));
+    }
+}
