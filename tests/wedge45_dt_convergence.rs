@@ -24,7 +24,7 @@ use mps_lab::run::Run;
 use mps_lab::validation::FineFigures;
 
 /// The drop to 0.3 s with `overrides`: its figures and `q` of its impact.
-fn drop(overrides: &[&str]) -> (FineFigures, f64) {
+fn run_drop(overrides: &[&str]) -> (FineFigures, f64) {
     let mut set = vec![
         common::TWO_THREADS.to_string(),
         "case.end_time=0.3".to_string(),
@@ -53,7 +53,7 @@ fn spread(values: &[f64]) -> f64 {
 #[test]
 #[ignore = "known failure: the smoothed peaks spread by 41-93% over max_dt 1 to 0.1 ms, the noise is not a fifth of the paper scheme's (docs/pressure.md)"]
 fn peaks_force_and_noise_converge_in_the_time_step() {
-    let (paper, q_paper) = drop(&[
+    let (paper, q_paper) = run_drop(&[
         "solver.max_dt=1e-3",
         "solver.pressure_source=\"density\"",
         "solver.surface_detection=\"number_density\"",
@@ -71,7 +71,7 @@ fn peaks_force_and_noise_converge_in_the_time_step() {
     let runs: Vec<(f64, FineFigures, f64)> = [1e-3, 2.5e-4, 1e-4]
         .iter()
         .map(|&dt| {
-            let (f, q) = drop(&[&format!("solver.max_dt={dt}")]);
+            let (f, q) = run_drop(&[&format!("solver.max_dt={dt}")]);
             (dt, f, q)
         })
         .collect();

@@ -5,8 +5,8 @@ use glam::DVec2;
 use super::{CaseError, CaseFile, InitialPressure, MotionType, ProbeType};
 use crate::mps::probes::{Probe, ProbeKind};
 use crate::mps::{
-    Aabb, BodyMotion, FluidProperties, ParticleKind, Particles, PressureCondition, RigidBody,
-    SimulationSetup, Wedge, kernel::vertical_strain_sensitivity,
+    Aabb, BodyMotion, FluidProperties, LatticeConstants, ParticleKind, Particles,
+    PressureCondition, RigidBody, SimulationSetup, Wedge,
 };
 
 /// A case turned into particles and probes, ready to simulate.
@@ -249,7 +249,7 @@ pub fn build_scene(case: &CaseFile, file: &str) -> Result<Scene, CaseError> {
 /// density part of the pressure source (target `n0 (1 + P/(ρc²))`,
 /// `pressure_equation::compressibility`) finds it at rest: the strain at
 /// `z` is `ε = g (H - z)/(c² S)`, with `S` the lattice number density's
-/// response to a vertical squeeze ([`vertical_strain_sensitivity`]), so
+/// response to a vertical squeeze ([`LatticeConstants::squeeze_sensitivity`]), so
 /// the particle moves to `y_b + z - g (H z - z²/2)/(c² S)`. Particles keep
 /// the pressure of where they were generated: the mass above them is
 /// unchanged. With water's sound speed the squeeze is about a micrometre
@@ -285,7 +285,9 @@ fn start_hydrostatic(
     }
     let squeeze = if sound_speed > 0.0 {
         gravity
-            / (sound_speed * sound_speed * vertical_strain_sensitivity(l0, number_density_radius))
+            / (sound_speed
+                * sound_speed
+                * LatticeConstants::for_lattice(l0, number_density_radius).squeeze_sensitivity)
     } else {
         0.0
     };
@@ -473,7 +475,7 @@ mod tests {
                 .fold(f64::NEG_INFINITY, f64::max)
         };
         let sink = top(&flat) - top(&scene);
-        let s = vertical_strain_sensitivity(l0, radius);
+        let s = constants.number_density.squeeze_sensitivity;
         let z = depth - 0.5 * l0;
         let expected = g / (c * c * s) * (depth * z - 0.5 * z * z);
         assert!((sink - expected).abs() < 1e-12, "{sink} against {expected}");

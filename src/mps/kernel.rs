@@ -24,6 +24,13 @@ pub struct LatticeConstants {
     pub lambda: f64,
     /// Number of lattice neighbours strictly inside `r_e`.
     pub neighbour_count: usize,
+    /// How fast the number density grows when the lattice is squeezed
+    /// vertically: `(1/n0) dn/dε` for rows `l0 (1 - ε)` apart, ε → 0. The
+    /// continuum's density grows by 1 per unit strain; the MPS weight's
+    /// `1/r` core makes the number density respond faster (about 1.42 at
+    /// `r_e = 2.1 l0`), so a column pre-compressed to an equation of state
+    /// on `n` takes `ε = (P/(ρc²))/S` (`case::build::start_hydrostatic`).
+    pub squeeze_sensitivity: f64,
 }
 
 impl LatticeConstants {
@@ -34,6 +41,8 @@ impl LatticeConstants {
         let mut n0 = 0.0;
         let mut second_moment = 0.0;
         let mut neighbour_count = 0;
+        // Σ dw/dε for the vertical squeeze: w' = -r_e/r², dr/dε = -y²/r.
+        let mut squeeze_slope = 0.0;
         for i in -reach..=reach {
             for j in -reach..=reach {
                 if i == 0 && j == 0 {
@@ -45,6 +54,8 @@ impl LatticeConstants {
                     n0 += w;
                     second_moment += r * r * w;
                     neighbour_count += 1;
+                    let y = j as f64 * l0;
+                    squeeze_slope += radius * y * y / (r * r * r);
                 }
             }
         }
@@ -53,33 +64,9 @@ impl LatticeConstants {
             n0,
             lambda: second_moment / n0,
             neighbour_count,
+            squeeze_sensitivity: squeeze_slope / n0,
         }
     }
-}
-
-/// How fast the number density of the square lattice of spacing `l0` (m)
-/// at the radius `radius` (m) grows when the lattice is squeezed
-/// vertically: `(1/n0) dn/dε` for rows `l0 (1 - ε)` apart, ε → 0. The
-/// continuum's density grows by 1 per unit strain; the MPS weight's
-/// `1/r` core makes the number density respond faster (about 1.42 at
-/// `r_e = 2.1 l0`), so a column pre-compressed to an equation of state on
-/// `n` takes `ε = (P/(ρc²))/S` (`case::build::start_hydrostatic`).
-pub fn vertical_strain_sensitivity(l0: f64, radius: f64) -> f64 {
-    let reach = (radius / l0).ceil() as i64 + 1;
-    let (mut n0, mut slope) = (0.0, 0.0);
-    for i in -reach..=reach {
-        for j in -reach..=reach {
-            let (x, y) = (i as f64 * l0, j as f64 * l0);
-            let r = x.hypot(y);
-            let w = weight(r, radius);
-            if w > 0.0 {
-                n0 += w;
-                // d w/d ε = w'(r) · dr/dε, with w' = -r_e/r² and dr/dε = -y²/r.
-                slope += radius * y * y / (r * r * r);
-            }
-        }
-    }
-    slope / n0
 }
 
 /// The constants of both radii the method uses.
@@ -145,7 +132,7 @@ mod tests {
     /// sum itself: rows `l0 (1 ± ε)` apart. (Radii with no lattice point
     /// at `r = r_e`, where the sum has a kink the slope does not count.)
     #[test]
-    fn vertical_strain_sensitivity_is_the_lattice_sums_slope() {
+    fn squeeze_sensitivity_is_the_lattice_sums_slope() {
         let l0 = 0.01;
         for radius in [2.1 * l0, 3.1 * l0, 3.5 * l0] {
             let n = |eps: f64| {
@@ -160,12 +147,13 @@ mod tests {
             };
             let eps = 1e-6;
             let fd = (n(eps) - n(-eps)) / (2.0 * eps * n(0.0));
-            let s = vertical_strain_sensitivity(l0, radius);
+            let s = LatticeConstants::for_lattice(l0, radius).squeeze_sensitivity;
             assert!((s - fd).abs() < 1e-6, "r_e {radius}: {s} against {fd}");
         }
         // 2.1 l0 by hand, over the neighbours off the row: (2·2.1 + 4·2.1/(2√2) + 2·2.1·4/8) / n0.
         let n0 = LatticeConstants::for_lattice(l0, 2.1 * l0).n0;
         let by_hand = (4.2 + 4.2 / 2f64.sqrt() + 2.1) / n0;
-        assert!((vertical_strain_sensitivity(l0, 2.1 * l0) - by_hand).abs() < 1e-12);
+        let c = LatticeConstants::for_lattice(l0, 2.1 * l0);
+        assert!((c.squeeze_sensitivity - by_hand).abs() < 1e-12);
     }
 }
