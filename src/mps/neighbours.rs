@@ -143,16 +143,16 @@ impl CellGrid {
         &self.sorted
     }
 
-    /// Calls `visit(j)` for every particle `j != i` within `radius` of
+    /// Appends to `out` every particle `j != i` within `radius` of
     /// `positions[i]`, in cell order (that of [`Self::sorted`]).
+    ///
+    /// Branch-free: every candidate of the 3 × 3 cells is written, and the
+    /// length advances only past those within the radius. About two in three
+    /// candidates are rejected, in no predictable pattern, so a branch per
+    /// candidate was mispredicted often enough to cost about a third of the
+    /// neighbour search (docs/benchmarks.md).
     #[inline]
-    fn for_each_near(
-        &self,
-        positions: &[DVec2],
-        i: usize,
-        radius: f64,
-        mut visit: impl FnMut(u32),
-    ) {
+    fn push_near(&self, positions: &[DVec2], i: usize, radius: f64, out: &mut Vec<u32>) {
         let p = positions[i];
         let r2 = radius * radius;
         let (line, along, per_line, lines) = self.cell_coords(p);
@@ -160,13 +160,16 @@ impl CellGrid {
         let a1 = (along + 1).min(per_line - 1);
         for l in line.saturating_sub(1)..=(line + 1).min(lines - 1) {
             let first = l * per_line;
-            let start = self.cell_start[first + a0];
-            let end = self.cell_start[first + a1 + 1];
-            for &j in &self.sorted[start..end] {
-                if j as usize != i && (positions[j as usize] - p).length_squared() < r2 {
-                    visit(j);
-                }
+            let candidates = &self.sorted[self.cell_start[first + a0]..self.cell_start[first + a1 + 1]];
+            let mut len = out.len();
+            out.resize(len + candidates.len(), 0);
+            let slots = &mut out[..];
+            for &j in candidates {
+                slots[len] = j;
+                let near = (positions[j as usize] - p).length_squared() < r2;
+                len += usize::from(near & (j as usize != i));
             }
+            out.truncate(len);
         }
     }
 
@@ -200,7 +203,7 @@ impl CellGrid {
                 for i in rows {
                     let before = indices.len();
                     if wanted(i) {
-                        self.for_each_near(positions, i, radius, |j| indices.push(j));
+                        self.push_near(positions, i, radius, &mut indices);
                     }
                     counts.push(indices.len() - before);
                 }
