@@ -153,6 +153,12 @@ struct SceneDrawing {
 #[derive(Component)]
 pub struct SceneCamera;
 
+/// Present once the adapter turned out to be a CPU (software) renderer, such
+/// as Mesa's lavapipe under Xvfb: the panel then draws its lines without
+/// anti-aliasing ([`super::ui`]).
+#[derive(Resource, Debug)]
+pub struct SoftwareRenderer;
+
 /// Drawing and view plugin (needs `MpsPlugin`, `EguiPlugin` and a window).
 pub struct RenderPlugin;
 
@@ -197,6 +203,7 @@ fn choose_msaa(
     if format!("{:?}", adapter.device_type) == "Cpu" {
         info!("software renderer ({}): MSAA and vsync off", adapter.name);
         commands.entity(*camera).insert(Msaa::Off);
+        commands.insert_resource(SoftwareRenderer);
         window.present_mode = bevy::window::PresentMode::AutoNoVsync;
     }
 }

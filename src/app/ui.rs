@@ -16,7 +16,9 @@ use bevy_egui::input::EguiWantsInput;
 use bevy_egui::{EguiContexts, EguiPrimaryContextPass, egui};
 use egui_plot::{Legend, Line, Plot, PlotPoints};
 
-use super::render::{COLOUR_BAR_HEIGHT, ColourField, ColourSettings, SceneView, viridis};
+use super::render::{
+    COLOUR_BAR_HEIGHT, ColourField, ColourSettings, SceneView, SoftwareRenderer, viridis,
+};
 use super::worker::RunHandle;
 use super::{DropRequest, SceneRebuilt, SimClock, SimCommand, SimRun, SimStatus};
 use crate::case::{CaseFile, InitialPressure, MotionType};
@@ -25,10 +27,18 @@ use crate::run::Run;
 use crate::signal::{min_max_points, moving_mean};
 
 /// Runs of rows each plotted line is cut into (each drawn as its lowest and
-/// highest point, see [`crate::signal::min_max_points`]): about one per
-/// pixel of the panel's plots. At 2000 points a line, the plots' thin
-/// triangles cost the software renderer more than the whole particle image.
-const PLOT_BUCKETS: usize = 300;
+/// highest point, see [`crate::signal::min_max_points`]), per point of the
+/// plot's width: one run per two points, so a line has about one vertex per
+/// point of width. At 2000 points a line, the plots' thin triangles cost the
+/// software renderer more than the whole particle image; at one run per
+/// point (600 vertices a line in the default panel) still about a tenth of
+/// the frame (docs/window.md).
+const PLOT_RUNS_PER_POINT: f32 = 0.5;
+
+/// Runs for a plot `width` points wide.
+fn plot_runs(width: f32) -> usize {
+    ((width * PLOT_RUNS_PER_POINT) as usize).clamp(50, 1000)
+}
 
 pub use crate::case::PRESETS;
 
@@ -250,11 +260,20 @@ fn panel_system(
     mut contexts: EguiContexts,
     mut p: PanelParams,
     state: Option<ResMut<PanelState>>,
+    software: Option<Res<SoftwareRenderer>>,
+    mut plain_lines: Local<bool>,
 ) -> Result {
     let Some(mut state) = state else {
         return Ok(());
     };
     let ctx = contexts.ctx_mut()?.clone();
+    if software.is_some() && !*plain_lines {
+        // Feathering (egui's anti-aliasing) wraps every line segment in
+        // extra thin triangles, which a software rasteriser pays for one by
+        // one: the plots' lines alone took a third of the frame.
+        ctx.tessellation_options_mut(|o| o.feathering = false);
+        *plain_lines = true;
+    }
     let mut root = egui::Ui::new(
         ctx.clone(),
         "root".into(),
@@ -724,18 +743,19 @@ fn column_series(run: &RunHandle, column: usize) -> (Vec<f64>, Vec<f64>) {
     (times, values)
 }
 
-/// The history's `(t, column)` points for drawing, each peak kept.
-fn series(run: &RunHandle, column: usize) -> Vec<[f64; 2]> {
+/// The history's `(t, column)` points for drawing in `buckets` runs, each
+/// peak kept.
+fn series(run: &RunHandle, column: usize, buckets: usize) -> Vec<[f64; 2]> {
     let (times, values) = column_series(run, column);
-    min_max_points(&times, &values, PLOT_BUCKETS)
+    min_max_points(&times, &values, buckets)
 }
 
 /// The column's centred moving mean over the case's noise window (smoothed
-/// over every row, then thinned for drawing).
-fn smoothed_series(run: &RunHandle, column: usize) -> Vec<[f64; 2]> {
+/// over every row, then thinned for drawing into `buckets` runs).
+fn smoothed_series(run: &RunHandle, column: usize, buckets: usize) -> Vec<[f64; 2]> {
     let (times, values) = column_series(run, column);
     let smoothed = moving_mean(&times, &values, run.case().output.noise_window);
-    min_max_points(&times, &smoothed, PLOT_BUCKETS)
+    min_max_points(&times, &smoothed, buckets)
 }
 
 /// A raw signal drawn faint with its moving mean over it, in one colour.
@@ -745,6 +765,7 @@ fn raw_and_smoothed(
     column: usize,
     name: &str,
     k: usize,
+    buckets: usize,
 ) {
     const COLOURS: [egui::Color32; 6] = [
         egui::Color32::from_rgb(31, 119, 180),
@@ -757,14 +778,17 @@ fn raw_and_smoothed(
     let colour = COLOURS[k % COLOURS.len()];
     let faint = egui::Color32::from_rgba_unmultiplied(colour.r(), colour.g(), colour.b(), 60);
     plot.line(
-        Line::new(name, PlotPoints::from(series(run, column)))
+        Line::new(name, PlotPoints::from(series(run, column, buckets)))
             .color(faint)
             .width(1.0),
     );
     plot.line(
-        Line::new(name, PlotPoints::from(smoothed_series(run, column)))
-            .color(colour)
-            .width(2.0),
+        Line::new(
+            name,
+            PlotPoints::from(smoothed_series(run, column, buckets)),
+        )
+        .color(colour)
+        .width(2.0),
     );
 }
 
@@ -781,13 +805,14 @@ fn plots_section(ui: &mut egui::Ui, run: &RunHandle) {
                     "Probe pressure [Pa] vs t [s]: raw (faint) and its {:.1} ms moving mean",
                     run.case().output.noise_window * 1e3
                 ));
+                let buckets = plot_runs(ui.available_width());
                 Plot::new("pressure")
                     .height(125.0)
                     .legend(Legend::default())
                     .show(ui, |plot| {
                         for (k, &c) in pressure.iter().enumerate() {
                             let name = h.columns[c].trim_end_matches("[Pa]").to_string();
-                            raw_and_smoothed(plot, run, c, &name, k);
+                            raw_and_smoothed(plot, run, c, &name, k, buckets);
                         }
                     });
             }
@@ -799,11 +824,13 @@ fn plots_section(ui: &mut egui::Ui, run: &RunHandle) {
                 ]) {
                     if let Some(c) = h.column(prefix) {
                         ui.label(title);
+                        let buckets = plot_runs(ui.available_width());
                         Plot::new(prefix).height(100.0).show(ui, |plot| {
                             if prefix == "wedge_fy" {
-                                raw_and_smoothed(plot, run, c, prefix, 0);
+                                raw_and_smoothed(plot, run, c, prefix, 0, buckets);
                             } else {
-                                plot.line(Line::new(prefix, PlotPoints::from(series(run, c))));
+                                let points = series(run, c, buckets);
+                                plot.line(Line::new(prefix, PlotPoints::from(points)));
                             }
                         });
                     }

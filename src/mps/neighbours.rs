@@ -160,7 +160,8 @@ impl CellGrid {
         let a1 = (along + 1).min(per_line - 1);
         for l in line.saturating_sub(1)..=(line + 1).min(lines - 1) {
             let first = l * per_line;
-            let candidates = &self.sorted[self.cell_start[first + a0]..self.cell_start[first + a1 + 1]];
+            let candidates =
+                &self.sorted[self.cell_start[first + a0]..self.cell_start[first + a1 + 1]];
             let mut len = out.len();
             out.resize(len + candidates.len(), 0);
             let slots = &mut out[..];
