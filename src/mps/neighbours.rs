@@ -148,9 +148,10 @@ impl CellGrid {
     ///
     /// Branch-free: every candidate of the 3 × 3 cells is written, and the
     /// length advances only past those within the radius. About two in three
-    /// candidates are rejected, in no predictable pattern, so a branch per
-    /// candidate was mispredicted often enough to cost about a third of the
-    /// neighbour search (docs/benchmarks.md).
+    /// candidates are rejected; in a disordered flow (a dam break, a splash)
+    /// in no pattern the branch predictor learns, and a branch per candidate
+    /// cost about 40 % of the neighbour search there. On a still lattice the
+    /// pattern repeats and both forms run alike (docs/benchmarks.md).
     #[inline]
     fn push_near(&self, positions: &[DVec2], i: usize, radius: f64, out: &mut Vec<u32>) {
         let p = positions[i];
