@@ -30,9 +30,8 @@ use crate::signal::{min_max_points, moving_mean};
 /// highest point, see [`crate::signal::min_max_points`]), per point of the
 /// plot's width: one run per two points, so a line has about one vertex per
 /// point of width. At 2000 points a line, the plots' thin triangles cost the
-/// software renderer more than the whole particle image; at one run per
-/// point (600 vertices a line in the default panel) still about a tenth of
-/// the frame (docs/window.md).
+/// software renderer more than the whole particle image; halving 300 runs
+/// to 150 still gave the Live preset about 5 % more frames (docs/window.md).
 const PLOT_RUNS_PER_POINT: f32 = 0.5;
 
 /// Runs for a plot `width` points wide.
@@ -270,7 +269,7 @@ fn panel_system(
     if software.is_some() && !*plain_lines {
         // Feathering (egui's anti-aliasing) wraps every line segment in
         // extra thin triangles, which a software rasteriser pays for one by
-        // one: the plots' lines alone took a third of the frame.
+        // one: the plots' lines took about 40 % of a running frame.
         ctx.tessellation_options_mut(|o| o.feathering = false);
         *plain_lines = true;
     }
