@@ -749,15 +749,10 @@ fn series(run: &RunHandle, column: usize, buckets: usize) -> Vec<[f64; 2]> {
     min_max_points(&times, &values, buckets)
 }
 
-/// The column's centred moving mean over the case's noise window (smoothed
-/// over every row, then thinned for drawing into `buckets` runs).
-fn smoothed_series(run: &RunHandle, column: usize, buckets: usize) -> Vec<[f64; 2]> {
-    let (times, values) = column_series(run, column);
-    let smoothed = moving_mean(&times, &values, run.case().output.noise_window);
-    min_max_points(&times, &smoothed, buckets)
-}
-
-/// A raw signal drawn faint with its moving mean over it, in one colour.
+/// A raw signal drawn faint with its centred moving mean over the case's
+/// noise window (smoothed over every row, then thinned for drawing into
+/// `buckets` runs) over it, in one colour. The column is read from the
+/// history once for both lines.
 fn raw_and_smoothed(
     plot: &mut egui_plot::PlotUi,
     run: &RunHandle,
@@ -776,18 +771,19 @@ fn raw_and_smoothed(
     ];
     let colour = COLOURS[k % COLOURS.len()];
     let faint = egui::Color32::from_rgba_unmultiplied(colour.r(), colour.g(), colour.b(), 60);
+    let (times, values) = column_series(run, column);
+    let smoothed = moving_mean(&times, &values, run.case().output.noise_window);
+    let raw = min_max_points(&times, &values, buckets);
+    let smoothed = min_max_points(&times, &smoothed, buckets);
     plot.line(
-        Line::new(name, PlotPoints::from(series(run, column, buckets)))
+        Line::new(name, PlotPoints::from(raw))
             .color(faint)
             .width(1.0),
     );
     plot.line(
-        Line::new(
-            name,
-            PlotPoints::from(smoothed_series(run, column, buckets)),
-        )
-        .color(colour)
-        .width(2.0),
+        Line::new(name, PlotPoints::from(smoothed))
+            .color(colour)
+            .width(2.0),
     );
 }
 
