@@ -15,7 +15,10 @@
 //! / 0.1 ms (2.0 %); the noise, 0.10-0.34 / 0.09-0.18 / 0.12-0.32 q against
 //! the paper scheme's 0.47-0.62 q, is a fifth of it at 4 of the 15 probe
 //! runs; the smoothed peaks spread by 21-63 % (before the shifting: 41-93 %;
-//! docs/pressure.md). About a minute on 2 cores:
+//! docs/pressure.md). A single start cannot settle the peak check: moving
+//! the keel by up to half a spacing moves the smoothed peaks by 21-63 % at
+//! 1 ms alone; over nine such starts (`sweeps/dt_ensemble.toml`) the means
+//! still rise by 31-68 % from 1 to 0.1 ms. About a minute on 2 cores:
 //! `cargo test --release --test wedge45_dt_convergence -- --ignored --nocapture`.
 
 mod common;
