@@ -236,6 +236,84 @@ fn row_dot(values: &[f64], columns: &[u32], x: &[f64], shift: usize) -> f64 {
     (acc[0] + acc[1]) + (acc[2] + acc[3])
 }
 
+/// [`row_dot`] without bounds checks on the gathers `x[columns[k] - shift]`:
+/// the triangular sweeps spend most of the pressure solve in them, and the
+/// checks cost about 7 % of the solve (docs/benchmarks.md).
+///
+/// # Safety
+///
+/// Every `columns[k]` must be at least `shift` and below `shift + x.len()`.
+/// The sweeps rely on [`check_sweep_structure`], asserted once per
+/// factorisation.
+#[inline(always)]
+unsafe fn row_dot_unchecked(values: &[f64], columns: &[u32], x: &[f64], shift: usize) -> f64 {
+    debug_assert!(
+        columns
+            .iter()
+            .all(|&c| (c as usize) >= shift && (c as usize) - shift < x.len())
+    );
+    let mut acc = [0.0f64; 4];
+    let mut vc = values.chunks_exact(4);
+    let mut cc = columns.chunks_exact(4);
+    // SAFETY (both loops): the caller guarantees `shift <= c < shift + x.len()`.
+    for (v, c) in (&mut vc).zip(&mut cc) {
+        for l in 0..4 {
+            acc[l] += v[l] * unsafe { *x.get_unchecked(c[l] as usize - shift) };
+        }
+    }
+    for (v, c) in vc.remainder().iter().zip(cc.remainder()) {
+        acc[0] += v * unsafe { *x.get_unchecked(*c as usize - shift) };
+    }
+    (acc[0] + acc[1]) + (acc[2] + acc[3])
+}
+
+/// Whether `a` has the structure the preconditioner's sweeps read without
+/// bounds checks, for blocks starting at `block_starts` (the last start is
+/// the first separator row): each row's columns strictly ascend, lie below
+/// `n` and hold its diagonal at `a.diagonal`; a block row's lower columns
+/// lie in its own block, and its upper columns in its block or among the
+/// separator rows. One pass over the columns, once per factorisation.
+fn check_sweep_structure(a: &SparseSymmetric, block_starts: &[usize]) -> bool {
+    let n = a.rows();
+    let separators = *block_starts.last().unwrap_or(&0);
+    if a.row_offsets.len() != n + 1
+        || a.row_offsets[n] > a.columns.len()
+        || a.columns.len() != a.values.len()
+        || separators > n
+    {
+        return false;
+    }
+    let blocks = block_starts.len().saturating_sub(1);
+    (0..blocks.max(1)).into_par_iter().all(|b| {
+        // Block `b`'s rows; the last task also takes the separator rows.
+        let (first, end) = if blocks == 0 {
+            (0, 0)
+        } else {
+            (block_starts[b], block_starts[b + 1])
+        };
+        let rows = if b + 1 >= blocks {
+            first..n
+        } else {
+            first..end
+        };
+        rows.into_iter().all(|i| {
+            let (start, stop, d) = (a.row_offsets[i], a.row_offsets[i + 1], a.diagonal[i]);
+            if !(start <= d && d < stop && stop <= a.columns.len()) || a.columns[d] as usize != i {
+                return false;
+            }
+            let row = &a.columns[start..stop];
+            let ascending = row.windows(2).all(|w| w[0] < w[1]);
+            let in_range = row.last().is_none_or(|&c| (c as usize) < n);
+            let block_ok = i >= separators
+                || (a.columns[start] as usize >= first
+                    && a.columns[d + 1..stop]
+                        .iter()
+                        .all(|&c| (c as usize) < end || (c as usize) >= separators));
+            ascending && in_range && block_ok
+        })
+    })
+}
+
 /// Splits `v` at the block starts into one mutable slice per block (from
 /// `starts[0]` to the last start).
 fn split_blocks<'a, T>(mut v: &'a mut [T], starts: &[usize]) -> Vec<&'a mut [T]> {
@@ -276,6 +354,11 @@ impl Iccg {
                 && *block_starts.last().unwrap() <= a.rows(),
             "block starts {block_starts:?} for {} rows",
             a.rows()
+        );
+        // The sweeps read without bounds checks on the strength of this.
+        assert!(
+            check_sweep_structure(a, block_starts),
+            "pressure matrix does not have the block structure its sweeps need"
         );
         self.block_starts.clear();
         self.block_starts.extend_from_slice(block_starts);
@@ -368,7 +451,11 @@ impl Iccg {
     ) {
         for i in first..end {
             let r = m.row_offsets[i]..m.diagonal[i];
-            let s = input(i) - row_dot(&m.values[r.clone()], &m.columns[r], ob, first);
+            // SAFETY: a block row's lower columns lie in `first..i`
+            // (`check_sweep_structure`, asserted in `factorise`).
+            let lower =
+                unsafe { row_dot_unchecked(&m.values[r.clone()], &m.columns[r], ob, first) };
+            let s = input(i) - lower;
             ob[i - first] = s * self.inverse_pivot[i];
         }
     }
@@ -388,19 +475,26 @@ impl Iccg {
             let r = m.row_offsets[i]..m.diagonal[i];
             let split =
                 r.start + m.columns[r.clone()].partition_point(|&c| (c as usize) < separators);
-            let s = input(i)
-                - row_dot(
-                    &m.values[r.start..split],
-                    &m.columns[r.start..split],
-                    head,
-                    0,
+            // SAFETY: the columns ascend below `i`, so those before `split`
+            // are block rows (`head`) and the rest lie in `separators..i`
+            // (`check_sweep_structure`, asserted in `factorise`).
+            let (blocks, earlier) = unsafe {
+                (
+                    row_dot_unchecked(
+                        &m.values[r.start..split],
+                        &m.columns[r.start..split],
+                        head,
+                        0,
+                    ),
+                    row_dot_unchecked(
+                        &m.values[split..r.end],
+                        &m.columns[split..r.end],
+                        tail,
+                        separators,
+                    ),
                 )
-                - row_dot(
-                    &m.values[split..r.end],
-                    &m.columns[split..r.end],
-                    tail,
-                    separators,
-                );
+            };
+            let s = input(i) - blocks - earlier;
             tail[i - separators] = s * self.inverse_pivot[i];
         }
     }
@@ -416,7 +510,11 @@ impl Iccg {
     ) {
         for i in (separators..m.rows()).rev() {
             let r = m.diagonal[i] + 1..m.row_offsets[i + 1];
-            let s = input(i) - row_dot(&m.values[r.clone()], &m.columns[r], tail, separators);
+            // SAFETY: a separator row's upper columns lie in `i + 1..n`
+            // (`check_sweep_structure`, asserted in `factorise`).
+            let upper =
+                unsafe { row_dot_unchecked(&m.values[r.clone()], &m.columns[r], tail, separators) };
+            let s = input(i) - upper;
             tail[i - separators] = s * self.inverse_pivot[i];
         }
     }
@@ -436,20 +534,27 @@ impl Iccg {
         for i in (first..end).rev() {
             let r = m.diagonal[i] + 1..m.row_offsets[i + 1];
             let split = self.upper_split[i];
+            // SAFETY: a block row's upper columns lie in its block
+            // (`i + 1..end`, before `split`) or among the separator rows
+            // (`check_sweep_structure`, asserted in `factorise`).
             let mut s = input(i)
-                - row_dot(
-                    &m.values[r.start..split],
-                    &m.columns[r.start..split],
-                    ob,
-                    first,
-                );
+                - unsafe {
+                    row_dot_unchecked(
+                        &m.values[r.start..split],
+                        &m.columns[r.start..split],
+                        ob,
+                        first,
+                    )
+                };
             if split < r.end {
-                s -= row_dot(
-                    &m.values[split..r.end],
-                    &m.columns[split..r.end],
-                    tail,
-                    separators,
-                );
+                s -= unsafe {
+                    row_dot_unchecked(
+                        &m.values[split..r.end],
+                        &m.columns[split..r.end],
+                        tail,
+                        separators,
+                    )
+                };
             }
             ob[i - first] = s * self.inverse_pivot[i];
         }
@@ -833,6 +938,33 @@ mod tests {
             x[old as usize] = x_new[new];
         }
         report
+    }
+
+    #[test]
+    fn the_sweeps_structure_check_accepts_block_orders_and_nothing_else() {
+        let a = grid_matrix(12);
+        let n = a.rows();
+        assert!(check_sweep_structure(&a, &[0, n]));
+        for blocks in [2, 3] {
+            let mut order = BlockOrder::default();
+            order.compute(&last_columns(&a), blocks);
+            assert!(order.starts().len() > 2, "{blocks} blocks were cut");
+            assert!(check_sweep_structure(
+                &renumbered(&a, &order),
+                order.starts()
+            ));
+            // The grid in its own order, cut into blocks with no separators:
+            // the rows next to a cut reach into the next block.
+            let cut: Vec<usize> = (0..=blocks).map(|b| b * n / blocks).collect();
+            assert!(!check_sweep_structure(&a, &cut));
+        }
+        // A column beyond the matrix, and a row out of order.
+        let mut wide = a.clone();
+        *wide.columns.last_mut().unwrap() = n as u32;
+        assert!(!check_sweep_structure(&wide, &[0, n]));
+        let mut swapped = a.clone();
+        swapped.columns.swap(a.row_offsets[5], a.row_offsets[5] + 1);
+        assert!(!check_sweep_structure(&swapped, &[0, n]));
     }
 
     #[test]
