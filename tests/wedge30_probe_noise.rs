@@ -20,6 +20,12 @@
 //!   probe noises and two of ten peaks miss: a known failure, ignored,
 //!   `cargo test --release --test wedge30_probe_noise -- --ignored
 //!   --nocapture`. At 2.5 mm the noise is 0.30-1.41 q.
+//! - The same peaks with `max_dt` 0.1 ms instead of the case's 0.5 ms: they
+//!   must stay within 15 % of the coarse step's. Measured (2 threads): they
+//!   rise by 25 / 64 / 56 / 69 / 50 %, to 1.40-1.71 of Wagner's: the wedge
+//!   figures are not converged in the time step (docs/pressure.md, "The 30°
+//!   figures depend on the time step"); a known failure, ignored, in the
+//!   same command (20 s).
 
 mod common;
 
@@ -127,6 +133,31 @@ fn probe_noise_and_smoothed_peaks_meet_the_targets() {
                 k + 1,
                 p / cp
             ));
+        }
+    }
+    assert!(failures.is_empty(), "{}", failures.join("\n"));
+}
+
+#[test]
+#[ignore = "known failure: at max_dt 0.1 ms the smoothed peaks rise 25-69 % above those at the case's step (docs/pressure.md)"]
+fn smoothed_peaks_do_not_move_with_a_finer_time_step() {
+    let coarse = run("the case's step (max_dt 0.5 ms)", &[]);
+    let fine = run("max_dt 0.1 ms", &["solver.max_dt=1e-4"]);
+    let mut failures = Vec::new();
+    for (k, (c, f)) in coarse
+        .smoothed_peaks
+        .iter()
+        .zip(&fine.smoothed_peaks)
+        .enumerate()
+    {
+        let change = f / c - 1.0;
+        println!(
+            "P{}: smoothed peak {:+.0} % at 0.1 ms",
+            k + 1,
+            100.0 * change
+        );
+        if change.abs() > 0.15 {
+            failures.push(format!("P{}: {:+.0} %", k + 1, 100.0 * change));
         }
     }
     assert!(failures.is_empty(), "{}", failures.join("\n"));
