@@ -41,17 +41,13 @@ fn coarse_case() -> CaseFile {
         .expect("the default case with l0 = 0.02 m is valid")
 }
 
-/// Frames at about 200 per second for `duration`; the longest update.
-fn frames_for(app: &mut App, duration: Duration) -> Duration {
+/// Frames at about 200 per second for `duration`.
+fn frames_for(app: &mut App, duration: Duration) {
     let started = Instant::now();
-    let mut longest = Duration::ZERO;
     while started.elapsed() < duration {
-        let t = Instant::now();
         app.update();
-        longest = longest.max(t.elapsed());
         std::thread::sleep(Duration::from_millis(5));
     }
-    longest
 }
 
 fn frames_until(app: &mut App, what: &str, done: impl Fn(&App) -> bool) {
@@ -75,19 +71,26 @@ fn frames_never_wait_on_the_solver_and_pause_and_single_step_work() {
     let mut app = paced_app(coarse_case(), DEFAULT_CASE_NAME, SimClock::default());
     frames_until(&mut app, "steps", |app| steps(app) >= 3);
 
-    // The solver thread busy for half a second (a job between two steps):
-    // frames go on, none of them waits.
-    app.world()
-        .resource::<SimRun>()
-        .apply(|_| std::thread::sleep(Duration::from_millis(500)));
-    let longest = frames_for(&mut app, Duration::from_millis(400));
-    assert!(
-        longest < Duration::from_millis(100),
-        "a frame took {longest:?} while the solver was busy"
-    );
+    // The solver thread held by a job between two steps until the test lets
+    // it go (or 30 s pass): frames go on meanwhile. No frame time is
+    // asserted (a loaded machine makes any bound flaky); a frame that
+    // waited on the solver would wait for the 30 s release, so the frames
+    // below would not end before it.
+    let (release, held) = std::sync::mpsc::channel::<()>();
+    app.world().resource::<SimRun>().apply(move |_| {
+        let _ = held.recv_timeout(Duration::from_secs(30));
+    });
+    let started = Instant::now();
+    frames_for(&mut app, Duration::from_millis(400));
+    let framed_for = started.elapsed();
     assert!(
         app.world().resource::<SimStatus>().behind,
         "a solver stuck for longer than max_lag is behind real time"
+    );
+    release.send(()).expect("the job is still waiting");
+    assert!(
+        framed_for < Duration::from_secs(20),
+        "frames waited on the held solver ({framed_for:?})"
     );
 
     // Paused: the step in progress ends, no other starts.
