@@ -453,6 +453,27 @@ fn load_modified(p: &mut PanelParams, state: &mut PanelState, case: CaseFile) {
     }
 }
 
+/// A reset-only scheme choice: a combo box labelled `label` "(applies on
+/// reset)" over `options`, each shown by its `Debug` name with its hover
+/// text (none where empty).
+fn reset_choice<T: Copy + PartialEq + std::fmt::Debug>(
+    ui: &mut egui::Ui,
+    label: &str,
+    current: &mut T,
+    options: &[(T, &str)],
+) {
+    egui::ComboBox::from_label(format!("{label} (applies on reset)"))
+        .selected_text(format!("{current:?}"))
+        .show_ui(ui, |ui| {
+            for &(value, hover) in options {
+                let choice = ui.selectable_value(current, value, format!("{value:?}"));
+                if !hover.is_empty() {
+                    choice.on_hover_text(hover);
+                }
+            }
+        });
+}
+
 fn solver_section(ui: &mut egui::Ui, p: &mut PanelParams, state: &mut PanelState) {
     egui::CollapsingHeader::new("Solver")
         .default_open(false)
@@ -531,75 +552,60 @@ fn solver_section(ui: &mut egui::Ui, p: &mut PanelParams, state: &mut PanelState
                 egui::Slider::new(&mut state.radius_laplacian, 1.5..=6.0)
                     .text("r_e lap / l0 (applies on reset)"),
             );
-            egui::ComboBox::from_label("PPE source (applies on reset)")
-                .selected_text(format!("{:?}", state.pressure_source))
-                .show_ui(ui, |ui| {
-                    for (value, hover) in [
-                        (
-                            PressureSource::Density,
-                            "Number-density deviation (the paper, Eq. 12)",
-                        ),
-                        (
-                            PressureSource::HigherOrder,
-                            "Khayyer & Gotoh 2009 HS, with ECS (2011)",
-                        ),
-                        (
-                            PressureSource::Mixed,
-                            "Velocity divergence + γ density deviation (Tanaka & Masunaga 2010)",
-                        ),
-                    ] {
-                        ui.selectable_value(
-                            &mut state.pressure_source,
-                            value,
-                            format!("{value:?}"),
-                        )
-                        .on_hover_text(hover);
-                    }
-                });
-            egui::ComboBox::from_label("Laplacian (applies on reset)")
-                .selected_text(format!("{:?}", state.laplacian))
-                .show_ui(ui, |ui| {
-                    for value in [LaplacianModel::Standard, LaplacianModel::HigherOrder] {
-                        ui.selectable_value(&mut state.laplacian, value, format!("{value:?}"));
-                    }
-                });
-            egui::ComboBox::from_label("Free surface (applies on reset)")
-                .selected_text(format!("{:?}", state.surface_detection))
-                .show_ui(ui, |ui| {
-                    for value in [
-                        SurfaceDetection::NumberDensity,
-                        SurfaceDetection::NeighbourDistribution,
-                    ] {
-                        ui.selectable_value(
-                            &mut state.surface_detection,
-                            value,
-                            format!("{value:?}"),
-                        );
-                    }
-                });
-            egui::ComboBox::from_label("Surface condition (applies on reset)")
-                .selected_text(format!("{:?}", state.surface_condition))
-                .show_ui(ui, |ui| {
-                    for (value, hover) in [
-                        (
-                            SurfaceCondition::Dirichlet,
-                            "P = 0 on free-surface particles (the paper)",
-                        ),
-                        (
-                            SurfaceCondition::Soft,
-                            "free-surface particles keep an equation with their missing \
-                             neighbours as air: changes continuously as the water meets \
-                             a face (docs/pressure.md)",
-                        ),
-                    ] {
-                        ui.selectable_value(
-                            &mut state.surface_condition,
-                            value,
-                            format!("{value:?}"),
-                        )
-                        .on_hover_text(hover);
-                    }
-                });
+            reset_choice(
+                ui,
+                "PPE source",
+                &mut state.pressure_source,
+                &[
+                    (
+                        PressureSource::Density,
+                        "Number-density deviation (the paper, Eq. 12)",
+                    ),
+                    (
+                        PressureSource::HigherOrder,
+                        "Khayyer & Gotoh 2009 HS, with ECS (2011)",
+                    ),
+                    (
+                        PressureSource::Mixed,
+                        "Velocity divergence + γ density deviation (Tanaka & Masunaga 2010)",
+                    ),
+                ],
+            );
+            reset_choice(
+                ui,
+                "Laplacian",
+                &mut state.laplacian,
+                &[
+                    (LaplacianModel::Standard, ""),
+                    (LaplacianModel::HigherOrder, ""),
+                ],
+            );
+            reset_choice(
+                ui,
+                "Free surface",
+                &mut state.surface_detection,
+                &[
+                    (SurfaceDetection::NumberDensity, ""),
+                    (SurfaceDetection::NeighbourDistribution, ""),
+                ],
+            );
+            reset_choice(
+                ui,
+                "Surface condition",
+                &mut state.surface_condition,
+                &[
+                    (
+                        SurfaceCondition::Dirichlet,
+                        "P = 0 on free-surface particles (the paper)",
+                    ),
+                    (
+                        SurfaceCondition::Soft,
+                        "free-surface particles keep an equation with their missing \
+                         neighbours as air: changes continuously as the water meets \
+                         a face (docs/pressure.md)",
+                    ),
+                ],
+            );
             ui.add(
                 egui::Slider::new(&mut state.sound_speed, 5.0..=2000.0)
                     .logarithmic(true)
@@ -611,29 +617,23 @@ fn solver_section(ui: &mut egui::Ui, p: &mut PanelParams, state: &mut PanelState
                 "Artificial compressibility: the wedge cases use 20-40 m/s; water's \
                  1490 m/s makes the term vanish (docs/pressure.md)",
             );
-            egui::ComboBox::from_label("Start (applies on reset)")
-                .selected_text(format!("{:?}", state.initial_pressure))
-                .show_ui(ui, |ui| {
-                    for (value, hover) in [
-                        (
-                            InitialPressure::Zero,
-                            "P = 0 at t = 0 (the paper): with a low sound speed the \
-                             column rings at 4H/c",
-                        ),
-                        (
-                            InitialPressure::Hydrostatic,
-                            "rho g (H - y), the column pre-compressed to the sound speed's \
-                             equation of state",
-                        ),
-                    ] {
-                        ui.selectable_value(
-                            &mut state.initial_pressure,
-                            value,
-                            format!("{value:?}"),
-                        )
-                        .on_hover_text(hover);
-                    }
-                });
+            reset_choice(
+                ui,
+                "Start",
+                &mut state.initial_pressure,
+                &[
+                    (
+                        InitialPressure::Zero,
+                        "P = 0 at t = 0 (the paper): with a low sound speed the \
+                         column rings at 4H/c",
+                    ),
+                    (
+                        InitialPressure::Hydrostatic,
+                        "rho g (H - y), the column pre-compressed to the sound speed's \
+                         equation of state",
+                    ),
+                ],
+            );
             if ui.button("Apply and reset").clicked() {
                 let mut case = state.case_with_live(&p.run.0);
                 case.solver.l0 = state.l0;
