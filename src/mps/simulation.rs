@@ -341,6 +341,54 @@ pub struct Simulation {
     /// its lowest keel height so far (in `start` for a redone step).
     body_energy: Option<BodyEnergy>,
     pool: Arc<rayon::ThreadPool>,
+    /// A one-thread pool for the pressure solve when `pool` has more
+    /// threads (see [`SolveThreading`]).
+    one_thread: Option<Arc<rayon::ThreadPool>>,
+    solve_threading: SolveThreading,
+}
+
+/// Whether the pressure solve runs on the solver's threads or on one.
+///
+/// The answer does not change the solution: the preconditioner's blocks
+/// are fixed by `ppe_blocks`, not by the threads, and the dot products add
+/// fixed chunks in order. It changes only the time: every
+/// conjugate-gradient iteration forks and joins four times, and on a small
+/// system that costs more than the second thread saves
+/// (docs/benchmarks.md, "Threads for the pressure solve"). So the solve is
+/// timed per iteration both ways, one thread first, then all of them;
+/// after that it runs the faster way, and the other way once every
+/// [`SolveThreading::REPROBE`] solves, so that a system that grows or
+/// shrinks (a dam break's surface, a machine that gets busy) is followed.
+#[derive(Clone, Copy, Debug, Default)]
+struct SolveThreading {
+    /// Seconds per iteration, `[one thread, all]`: the mean of the last
+    /// measurement and the one before.
+    per_iteration: [Option<f64>; 2],
+    /// Solves recorded.
+    solves: u64,
+}
+
+impl SolveThreading {
+    /// Every this many solves, the slower way is timed again.
+    const REPROBE: u64 = 64;
+
+    /// True to solve on all the threads, false on one.
+    fn choose_all(&self) -> bool {
+        match self.per_iteration {
+            [None, _] => false,
+            [Some(_), None] => true,
+            [Some(one), Some(all)] => (all < one) != self.solves.is_multiple_of(Self::REPROBE),
+        }
+    }
+
+    /// Records a solve's wall time and iterations (the factorisation and
+    /// the start count as one iteration more).
+    fn record(&mut self, all: bool, elapsed: std::time::Duration, iterations: usize) {
+        let seconds = elapsed.as_secs_f64() / (iterations + 1) as f64;
+        let slot = &mut self.per_iteration[usize::from(all)];
+        *slot = Some(slot.map_or(seconds, |old| 0.5 * (old + seconds)));
+        self.solves += 1;
+    }
 }
 
 impl Simulation {
@@ -393,8 +441,19 @@ impl Simulation {
             dt_scale: 1.0,
             retries: 0,
             body_energy: None,
+            one_thread: None,
+            solve_threading: SolveThreading::default(),
             pool: Arc::new(pool),
         };
+        if sim.pool.current_num_threads() > 1 {
+            sim.one_thread = Some(Arc::new(
+                rayon::ThreadPoolBuilder::new()
+                    .num_threads(1)
+                    .thread_name(|_| "mps-solver-one".into())
+                    .build()
+                    .map_err(|e| SimError::ThreadPool(e.to_string()))?,
+            ));
+        }
         sim.place_body(0.0);
         sim.body_energy = sim.body.as_ref().and_then(|b| {
             b.mass_per_metre().map(|_| BodyEnergy {
@@ -906,13 +965,27 @@ impl Simulation {
         };
         let eq = &mut self.equation;
         self.iccg.set_relaxation(s.ppe_mic_relaxation);
-        let report = self.iccg.solve(
-            &eq.matrix,
-            eq.order.starts(),
-            &eq.rhs,
-            &mut eq.solution,
-            limits,
-        );
+        let iccg = &mut self.iccg;
+        let mut solve = || {
+            iccg.solve(
+                &eq.matrix,
+                eq.order.starts(),
+                &eq.rhs,
+                &mut eq.solution,
+                limits,
+            )
+        };
+        let report = match &self.one_thread {
+            Some(one) => {
+                let all = self.solve_threading.choose_all();
+                let t = Instant::now();
+                let report = if all { solve() } else { one.install(solve) };
+                self.solve_threading
+                    .record(all, t.elapsed(), report.iterations);
+                report
+            }
+            None => solve(),
+        };
         phases.ppe_solve += t.elapsed();
         // A NaN residual fails too.
         if report.relative_residual.is_nan() || report.relative_residual > s.ppe_failure_residual {
@@ -1053,6 +1126,40 @@ fn max_speed(p: &Particles, body: Option<&RigidBody>) -> f64 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_solve_runs_the_faster_way_and_times_the_other_now_and_then() {
+        use std::time::Duration;
+        let mut t = SolveThreading::default();
+        // One thread first, then all.
+        assert!(!t.choose_all());
+        t.record(false, Duration::from_micros(300), 9);
+        assert!(t.choose_all());
+        t.record(true, Duration::from_micros(500), 9);
+        // One thread was faster per iteration (30 against 50 µs): it runs,
+        // and all the threads are timed again every REPROBE solves.
+        let mut all_threads = Vec::new();
+        for _ in 0..3 * SolveThreading::REPROBE {
+            let all = t.choose_all();
+            all_threads.push(all);
+            let per = if all { 50 } else { 30 };
+            t.record(all, Duration::from_micros(10 * per), 9);
+        }
+        assert_eq!(all_threads.iter().filter(|&&a| a).count(), 3);
+        // The machine changes: all threads become faster (10 µs). The
+        // averaged figure reaches one thread's at the next reprobe and
+        // passes it at the one after; from then on all threads solve, and
+        // one thread is timed once per REPROBE solves.
+        let mut choices = Vec::new();
+        for _ in 0..4 * SolveThreading::REPROBE {
+            let all = t.choose_all();
+            choices.push(all);
+            let per = if all { 10 } else { 30 };
+            t.record(all, Duration::from_micros(10 * per), 9);
+        }
+        let last = &choices[choices.len() - SolveThreading::REPROBE as usize..];
+        assert_eq!(last.iter().filter(|&&a| !a).count(), 1);
+    }
 
     /// A 4×4 block of fluid at `l0` = 1 cm moving right at 1 m/s, no
     /// gravity, in a roomy domain.
