@@ -140,7 +140,9 @@ pub struct SolverSettings {
     /// Most blocks of the parallel preconditioner (the count used is the
     /// cheapest up to this, from the matrix alone). A setting, not the
     /// thread count, so that a run gives the same bits on any number of
-    /// threads and any machine.
+    /// threads and any machine. 2, for 2 cores: on 2 threads 4 blocks were
+    /// 8-20 % slower per step (more separator rows for the one thread that
+    /// sweeps them, and more iterations; docs/benchmarks.md).
     pub ppe_blocks: usize,
     /// Particles closer than this (units of `l0`) that approach each other collide.
     pub collision_distance: f64,
@@ -218,7 +220,7 @@ impl Default for SolverSettings {
             ppe_mic_relaxation: 0.95,
             ppe_max_iterations: 100,
             ppe_failure_residual: 1e-2,
-            ppe_blocks: 4,
+            ppe_blocks: 2,
             collision_distance: 0.5,
             restitution: 0.2,
             clamp_negative_pressure: true,
