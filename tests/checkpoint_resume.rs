@@ -28,7 +28,7 @@ fn run_to_end(out: &Path, extra: &[&str]) {
 }
 
 /// Starts the run with checkpoints every 0.05 s and kills it (SIGKILL) a
-/// little after its first checkpoint, before its end.
+/// few rows after its first checkpoint, before its end.
 fn run_and_kill(out: &Path) {
     let mut args = vec![
         "--no-window",
@@ -58,7 +58,15 @@ fn run_and_kill(out: &Path) {
         );
         std::thread::sleep(Duration::from_millis(20));
     }
-    std::thread::sleep(Duration::from_millis(300));
+    // Rows past the checkpoint, which the resumed run must replace: wait
+    // for the probe file to grow, not for a fixed time (on a fast host the
+    // whole run once ended within 300 ms of its first checkpoint).
+    let probes = out.join("probes.csv");
+    let size = |p: &Path| std::fs::metadata(p).map(|m| m.len()).unwrap_or(0);
+    let at_checkpoint = size(&probes);
+    while size(&probes) < at_checkpoint + 2000 && child.try_wait().unwrap().is_none() {
+        std::thread::sleep(Duration::from_millis(5));
+    }
     child.kill().expect("SIGKILL");
     child.wait().unwrap();
 }
