@@ -354,7 +354,7 @@ pub struct Simulation {
 /// fixed chunks in order. It changes only the time: every
 /// conjugate-gradient iteration forks and joins four times, and on a small
 /// system that costs more than the second thread saves
-/// (docs/benchmarks.md, "Threads for the pressure solve"). So the solve is
+/// (docs/benchmarks.md, "the solve on one thread when that is faster"). So the solve is
 /// timed per iteration both ways, one thread first, then all of them;
 /// after that it runs the faster way, and the other way once every
 /// [`SolveThreading::REPROBE`] solves, so that a system that grows or
