@@ -1136,27 +1136,26 @@ mod tests {
         t.record(false, Duration::from_micros(300), 9);
         assert!(t.choose_all());
         t.record(true, Duration::from_micros(500), 9);
+        // `solves` solves at `one` and `all` µs per iteration: the choices.
+        let run = |t: &mut SolveThreading, solves: u64, one: u64, all: u64| {
+            (0..solves)
+                .map(|_| {
+                    let on_all = t.choose_all();
+                    let per = if on_all { all } else { one };
+                    t.record(on_all, Duration::from_micros(10 * per), 9);
+                    on_all
+                })
+                .collect::<Vec<bool>>()
+        };
         // One thread was faster per iteration (30 against 50 µs): it runs,
         // and all the threads are timed again every REPROBE solves.
-        let mut all_threads = Vec::new();
-        for _ in 0..3 * SolveThreading::REPROBE {
-            let all = t.choose_all();
-            all_threads.push(all);
-            let per = if all { 50 } else { 30 };
-            t.record(all, Duration::from_micros(10 * per), 9);
-        }
-        assert_eq!(all_threads.iter().filter(|&&a| a).count(), 3);
+        let choices = run(&mut t, 3 * SolveThreading::REPROBE, 30, 50);
+        assert_eq!(choices.iter().filter(|&&a| a).count(), 3);
         // The machine changes: all threads become faster (10 µs). The
         // averaged figure reaches one thread's at the next reprobe and
         // passes it at the one after; from then on all threads solve, and
         // one thread is timed once per REPROBE solves.
-        let mut choices = Vec::new();
-        for _ in 0..4 * SolveThreading::REPROBE {
-            let all = t.choose_all();
-            choices.push(all);
-            let per = if all { 10 } else { 30 };
-            t.record(all, Duration::from_micros(10 * per), 9);
-        }
+        let choices = run(&mut t, 4 * SolveThreading::REPROBE, 30, 10);
         let last = &choices[choices.len() - SolveThreading::REPROBE as usize..];
         assert_eq!(last.iter().filter(|&&a| !a).count(), 1);
     }
