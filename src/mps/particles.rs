@@ -80,6 +80,11 @@ pub struct Particles {
     /// are clamped (0 for particles that were not unknowns): the next
     /// solve's warm start.
     pub solved_pressure: Vec<f64>,
+    /// The solve's value one step before `solved_pressure`, Pa (0 where
+    /// it was not an unknown): with it the warm start is extrapolated.
+    /// Empty in checkpoints written before it existed.
+    #[serde(default)]
+    pub previous_solved_pressure: Vec<f64>,
     /// Particle number density at the last predicted positions, dimensionless.
     pub number_density: Vec<f64>,
     /// Boundary condition in the last pressure solve.
@@ -97,6 +102,7 @@ impl Particles {
             velocity,
             pressure,
             solved_pressure,
+            previous_solved_pressure,
             number_density,
             condition,
         } = other;
@@ -105,6 +111,8 @@ impl Particles {
         self.velocity.clone_from(velocity);
         self.pressure.clone_from(pressure);
         self.solved_pressure.clone_from(solved_pressure);
+        self.previous_solved_pressure
+            .clone_from(previous_solved_pressure);
         self.number_density.clone_from(number_density);
         self.condition.clone_from(condition);
     }
@@ -116,6 +124,7 @@ impl Particles {
         self.velocity.push(DVec2::ZERO);
         self.pressure.push(0.0);
         self.solved_pressure.push(0.0);
+        self.previous_solved_pressure.push(0.0);
         self.number_density.push(0.0);
         self.condition.push(PressureCondition::Excluded);
     }
@@ -150,6 +159,11 @@ impl Particles {
         retain(&mut self.velocity, &keep);
         retain(&mut self.pressure, &keep);
         retain(&mut self.solved_pressure, &keep);
+        if self.previous_solved_pressure.len() == keep.len() {
+            retain(&mut self.previous_solved_pressure, &keep);
+        } else {
+            self.previous_solved_pressure.clear();
+        }
         retain(&mut self.number_density, &keep);
         retain(&mut self.condition, &keep);
     }
@@ -186,5 +200,6 @@ mod tests {
         assert_eq!(p.condition.len(), 4);
         assert_eq!(p.number_density.len(), 4);
         assert_eq!(p.solved_pressure.len(), 4);
+        assert_eq!(p.previous_solved_pressure.len(), 4);
     }
 }

@@ -345,6 +345,37 @@ pub struct Simulation {
     /// threads (see [`SolveThreading`]).
     one_thread: Option<Arc<rayon::ThreadPool>>,
     solve_threading: SolveThreading,
+    /// The pressure solve's warm start (see [`extrapolated_warm_start`]).
+    warm_start: Vec<f64>,
+}
+
+/// The warm start of the next pressure solve: each particle's last two
+/// solved values extrapolated linearly, `2 P^n - P^{n-1}`, where both
+/// solves had it as an unknown (a non-zero value), else its last value.
+/// The pressure of calm water and of a steady entry changes smoothly from
+/// step to step, so the extrapolation starts the solve closer to its
+/// answer: 15 % fewer iterations on the still tank, 9 % on the 45° drop,
+/// none in a dam break's violent flow (docs/benchmarks.md). The answer is
+/// the same to the solver's tolerance.
+fn extrapolated_warm_start<'a>(p: &Particles, out: &'a mut Vec<f64>) -> &'a [f64] {
+    out.clear();
+    if p.previous_solved_pressure.len() != p.solved_pressure.len() {
+        out.extend_from_slice(&p.solved_pressure);
+    } else {
+        out.extend(
+            p.solved_pressure
+                .iter()
+                .zip(&p.previous_solved_pressure)
+                .map(|(&now, &before)| {
+                    if now != 0.0 && before != 0.0 {
+                        2.0 * now - before
+                    } else {
+                        now
+                    }
+                }),
+        );
+    }
+    out
 }
 
 /// Whether the pressure solve runs on the solver's threads or on one.
@@ -443,6 +474,7 @@ impl Simulation {
             body_energy: None,
             one_thread: None,
             solve_threading: SolveThreading::default(),
+            warm_start: Vec::new(),
             pool: Arc::new(pool),
         };
         if sim.pool.current_num_threads() > 1 {
@@ -946,7 +978,7 @@ impl Simulation {
             kinds: &p.kind,
             conditions: &p.condition,
             number_density: &p.number_density,
-            solved_pressure: &p.solved_pressure,
+            solved_pressure: extrapolated_warm_start(p, &mut self.warm_start),
             previous_pressure: &p.pressure,
             neighbours: &self.neighbours,
             cell_order: self.grid.sorted(),
@@ -999,6 +1031,7 @@ impl Simulation {
         // 5. Pressure gradient and correction; body force and motion.
         let t = Instant::now();
         let p = &mut self.particles;
+        p.previous_solved_pressure.clone_from(&p.solved_pressure);
         projection::scatter_pressure(
             &eq.unknown_of,
             &eq.solution,
@@ -1126,6 +1159,23 @@ fn max_speed(p: &Particles, body: Option<&RigidBody>) -> f64 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_warm_start_extrapolates_where_both_solves_had_the_particle() {
+        let mut p = Particles::default();
+        for k in 0..3 {
+            p.push(ParticleKind::Fluid, DVec2::new(k as f64, 0.0));
+        }
+        p.solved_pressure = vec![10.0, 0.0, 7.0];
+        let mut out = Vec::new();
+        // No earlier solve kept (a checkpoint from before the field): the
+        // last solve's values.
+        p.previous_solved_pressure.clear();
+        assert_eq!(extrapolated_warm_start(&p, &mut out), [10.0, 0.0, 7.0]);
+        // Particle 1 was no unknown now, particle 2 none before.
+        p.previous_solved_pressure = vec![8.0, 5.0, 0.0];
+        assert_eq!(extrapolated_warm_start(&p, &mut out), [12.0, 0.0, 7.0]);
+    }
 
     #[test]
     fn the_solve_runs_the_faster_way_and_times_the_other_now_and_then() {
