@@ -42,7 +42,8 @@ pub struct EquationInput<'a> {
     pub conditions: &'a [PressureCondition],
     /// Number density `n*` at the number-density radius.
     pub number_density: &'a [f64],
-    /// The last solve's own pressures, Pa (the warm start).
+    /// The warm start, Pa: the last solves' own pressures (extrapolated
+    /// by the simulation).
     pub solved_pressure: &'a [f64],
     /// The pressures the last step moved the particles with (`P^n`,
     /// clamped where the settings clamp), Pa: the compressibility term's
