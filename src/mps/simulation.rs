@@ -1031,7 +1031,11 @@ impl Simulation {
         // 5. Pressure gradient and correction; body force and motion.
         let t = Instant::now();
         let p = &mut self.particles;
-        p.previous_solved_pressure.clone_from(&p.solved_pressure);
+        // This solve's values become the previous ones: a swap, since the
+        // scatter below overwrites every entry of `solved_pressure`.
+        p.previous_solved_pressure
+            .resize(p.solved_pressure.len(), 0.0);
+        std::mem::swap(&mut p.previous_solved_pressure, &mut p.solved_pressure);
         projection::scatter_pressure(
             &eq.unknown_of,
             &eq.solution,
