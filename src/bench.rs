@@ -14,7 +14,7 @@ use serde::Serialize;
 use crate::case::{CaseError, CaseFile, PRESETS, Preset, build_scene};
 use crate::mps::{PhaseTimes, SimError, Simulation};
 use crate::run::{ProbeHistory, Run, RunError};
-use crate::validation::{FineFigures, mean_over};
+use crate::validation::{FineReference, mean_over};
 
 /// One benchmark scene.
 #[derive(Clone, Debug)]
@@ -314,6 +314,16 @@ pub struct PresetResult {
     pub noise: [f64; 5],
     /// `½ρV²` at the impact speed, Pa: the scale the noise is quoted in.
     pub pressure_scale: f64,
+    /// Width the peaks were smoothed over, s: the case's noise window or
+    /// twice the median step, whichever is wider.
+    pub peak_window: f64,
+    /// Each smoothed peak's relative difference from the finest preset's,
+    /// that one smoothed over this preset's `peak_window`
+    /// ([`FineReference`]); filled in by [`run_accuracy`].
+    pub peak_difference_from_finest: Option<[f64; 5]>,
+    /// The run's record, to compare the others with when this is the finest.
+    #[serde(skip)]
+    pub record: FineReference,
 }
 
 /// Linear interpolation of column `col` at time `t`.
@@ -351,12 +361,13 @@ pub fn run_preset(preset: &Preset) -> Result<PresetResult, BenchError> {
     let ppe = run.ppe_summary();
     let summary = run.summary("completed");
     let wedge = summary.wedge.as_ref();
-    let figures = FineFigures::from_record(
-        h,
+    let record = FineReference::new(
+        h.clone(),
         wedge.and_then(|w| w.impact_time),
         wedge.and_then(|w| w.impact_velocity),
         run.case().output.noise_window,
     );
+    let figures = record.figures();
     let impact_speed = figures.impact_speed.unwrap_or(f64::NAN);
     let probes = [1, 2, 3, 4, 5].map(|k| {
         figures
@@ -384,6 +395,9 @@ pub fn run_preset(preset: &Preset) -> Result<PresetResult, BenchError> {
         smoothed_peak: probes.map(|f| f.smoothed_max),
         noise: probes.map(|f| f.noise),
         pressure_scale: 0.5 * run.case().fluid.density * impact_speed * impact_speed,
+        peak_window: figures.window,
+        peak_difference_from_finest: None,
+        record,
     })
 }
 
@@ -432,6 +446,14 @@ pub fn run_accuracy(mut print: impl FnMut(&str)) -> Result<Vec<PresetResult>, Be
         results.push(r);
     }
     let fine = results.last().expect("presets").clone();
+    for r in &mut results {
+        let d = fine.record.differences(r.record.figures());
+        r.peak_difference_from_finest = Some([1, 2, 3, 4, 5].map(|k| {
+            d.iter()
+                .find(|x| x.0 == format!("peak_P{k}"))
+                .map_or(f64::NAN, |x| x.1)
+        }));
+    }
     let pct = |a: f64, b: f64| format!("{:+.1}%", 100.0 * (a / b - 1.0));
     print(&format!("relative to {}:", fine.preset));
     for r in &results[..results.len() - 1] {
@@ -450,21 +472,24 @@ pub fn run_accuracy(mut print: impl FnMut(&str)) -> Result<Vec<PresetResult>, Be
         ));
     }
     print(
-        "impact speed, mean force after impact, P1..P5 smoothed peaks (noise), against the finest:",
+        "impact speed, mean force after impact, P1..P5 smoothed peaks (noise), against the finest \
+         (its peaks smoothed over the same window):",
     );
     for r in &results {
+        let peak_difference = r.peak_difference_from_finest.unwrap_or([f64::NAN; 5]);
         print(&format!(
-            "{:<10} impact {:.3} m/s ({})  force {:.0} N/m ({})  peaks {}",
+            "{:<10} impact {:.3} m/s ({})  force {:.0} N/m ({})  peaks over {:.1} ms {}",
             r.preset.split(':').next().unwrap_or(&r.preset),
             r.impact_speed,
             pct(r.impact_speed, fine.impact_speed),
             r.mean_force_after_impact,
             pct(r.mean_force_after_impact, fine.mean_force_after_impact),
+            r.peak_window * 1e3,
             (0..5)
                 .map(|k| format!(
-                    "{:.0} Pa ({}; noise {:.2} q)",
+                    "{:.0} Pa ({:+.1}%; noise {:.2} q)",
                     r.smoothed_peak[k],
-                    pct(r.smoothed_peak[k], fine.smoothed_peak[k]),
+                    100.0 * peak_difference[k],
                     r.noise[k] / r.pressure_scale
                 ))
                 .collect::<Vec<_>>()

@@ -78,16 +78,26 @@ fn median_interval(times: &[f64]) -> Option<f64> {
     Some(*median)
 }
 
+/// The smoothing width [`noise_figure`] uses on samples at `times`: `width`,
+/// or twice the median sample interval where `width` is under 1.5 of it (a
+/// mean over fewer than about two samples removes nothing). A run with a
+/// coarse step is therefore smoothed over a wider window than a fine one,
+/// and two runs' smoothed peaks compare only when both are taken over the
+/// wider of their two widths (`FineReference` in `validation.rs`).
+pub fn effective_width(times: &[f64], width: f64) -> f64 {
+    match median_interval(times) {
+        Some(dt) if width < 1.5 * dt => 2.0 * dt,
+        _ => width,
+    }
+}
+
 /// The noise figure of `(times, values)` with a centred moving mean of
 /// `width` s (see [`moving_mean`]); all zero for an empty record. A window
 /// under 1.5 median sample intervals would hold the sample alone and read
 /// no noise at all: it is widened to two intervals (a sample and its two
 /// neighbours), and `window` says so.
 pub fn noise_figure(times: &[f64], values: &[f64], width: f64) -> NoiseFigure {
-    let width = match median_interval(times) {
-        Some(dt) if width < 1.5 * dt => 2.0 * dt,
-        _ => width,
-    };
+    let width = effective_width(times, width);
     let smoothed = moving_mean(times, values, width);
     if smoothed.is_empty() {
         return NoiseFigure {

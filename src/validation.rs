@@ -19,7 +19,7 @@ use glam::DVec2;
 use crate::case::CaseFile;
 use crate::mps::{ParticleKind, Simulation};
 use crate::run::{ProbeHistory, is_noisy_quantity};
-use crate::signal::{NoiseFigure, noise_figure};
+use crate::signal::{NoiseFigure, effective_width, noise_figure};
 
 /// Why a measure could not be computed from a run's record.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -431,6 +431,71 @@ pub struct FineFigures {
     /// Each pressure column's noise figure (its smoothed peak, noise and
     /// window), Pa: `(column, figure)`.
     pub probes: Vec<(String, NoiseFigure)>,
+    /// The width the peaks were smoothed over, s: the case's noise window,
+    /// or twice the record's median step where that is wider
+    /// ([`crate::signal::effective_width`]).
+    pub window: f64,
+}
+
+/// The finest run of a comparison, kept whole so that each coarser run is
+/// compared with it smoothed alike.
+///
+/// A smoothed peak depends on the smoothing width, and the width a record
+/// is smoothed over widens with its time step: the Live preset's 4 ms step
+/// is smoothed over 8 ms, the Fine preset's 0.4 ms one over the case's
+/// 2 ms. Compared as they are, Live's 8 ms peaks stood against Fine's 2 ms
+/// ones, which are 10–28 % higher on the 45° drop (docs/benchmarks.md,
+/// "Live against Fine"). So the reference's peaks are taken again over the
+/// compared run's width when that is wider.
+#[derive(Clone, Debug)]
+pub struct FineReference {
+    history: ProbeHistory,
+    impact_time: Option<f64>,
+    figures: FineFigures,
+}
+
+impl FineReference {
+    /// The finest run's record, impact time and speed, and the case's
+    /// noise window, s.
+    pub fn new(
+        history: ProbeHistory,
+        impact_time: Option<f64>,
+        impact_speed: Option<f64>,
+        noise_window: f64,
+    ) -> Self {
+        let figures = FineFigures::from_record(&history, impact_time, impact_speed, noise_window);
+        Self {
+            history,
+            impact_time,
+            figures,
+        }
+    }
+
+    /// The finest run's figures at its own smoothing width.
+    pub fn figures(&self) -> &FineFigures {
+        &self.figures
+    }
+
+    /// The finest run's figures smoothed over `window` s, or over its own
+    /// width where that is wider.
+    pub fn figures_at(&self, window: f64) -> FineFigures {
+        if window > self.figures.window * (1.0 + 1e-9) {
+            FineFigures::from_record(
+                &self.history,
+                self.impact_time,
+                self.figures.impact_speed,
+                window,
+            )
+        } else {
+            self.figures.clone()
+        }
+    }
+
+    /// `run`'s relative differences from this reference ([`FineFigures::differences`]),
+    /// the reference smoothed over `run`'s width where that is the wider.
+    pub fn differences(&self, run: &FineFigures) -> Vec<(String, f64)> {
+        run.differences(&self.figures_at(run.window))
+    }
 }
 
 /// Time-weighted mean of column `col` over the steps ending in `from..=to`
@@ -483,6 +548,7 @@ impl FineFigures {
             mean_force_after_impact,
             peak_force,
             probes,
+            window: effective_width(&times, noise_window),
         }
     }
 
@@ -643,12 +709,14 @@ mod tests {
             mean_force_after_impact: Some(90.0),
             peak_force: Some(300.0),
             probes: vec![("P1[Pa]".into(), peak(200.0))],
+            window: 2e-3,
         };
         let b = FineFigures {
             impact_speed: Some(1.0),
             mean_force_after_impact: Some(100.0),
             peak_force: Some(400.0),
             probes: vec![("P1[Pa]".into(), peak(100.0))],
+            window: 2e-3,
         };
         let d = a.differences(&b);
         let names: Vec<&str> = d.iter().map(|x| x.0.as_str()).collect();
@@ -659,5 +727,37 @@ mod tests {
         assert!((d[0].1 - 0.1).abs() < 1e-12 && (d[1].1 + 0.1).abs() < 1e-12);
         assert!((d[2].1 + 0.25).abs() < 1e-12);
         assert!((d[3].1 - 1.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn a_coarse_run_is_compared_with_the_reference_smoothed_alike() {
+        // The reference: samples every 1 ms, a spike of 10 on 0, smoothed
+        // over the case's 2 ms. The coarse run: samples every 4 ms, so
+        // smoothed over 8 ms.
+        let times: Vec<f64> = (0..=40).map(|k| k as f64 * 1e-3).collect();
+        let values: Vec<f64> = (0..=40).map(|k| if k == 20 { 10.0 } else { 0.0 }).collect();
+        let rows = times
+            .iter()
+            .zip(&values)
+            .map(|(&t, &v)| vec![t, v])
+            .collect();
+        let reference = FineReference::new(history(&["t[s]", "P1[Pa]"], rows), None, None, 2e-3);
+        assert!((reference.figures().window - 2e-3).abs() < 1e-15);
+        let coarse_rows = (0..=10)
+            .map(|k| vec![k as f64 * 4e-3, if k == 5 { 3.0 } else { 0.0 }])
+            .collect();
+        let coarse =
+            FineFigures::from_record(&history(&["t[s]", "P1[Pa]"], coarse_rows), None, None, 2e-3);
+        assert!((coarse.window - 8e-3).abs() < 1e-15);
+        // The reference's peak is taken again over 8 ms: lower than its own.
+        let own = reference.figures().probes[0].1.smoothed_max;
+        let alike = reference.figures_at(coarse.window).probes[0].1.smoothed_max;
+        assert_eq!(alike, noise_figure(&times, &values, 8e-3).smoothed_max);
+        assert!(alike < 0.5 * own, "{alike} against {own}");
+        let d = reference.differences(&coarse);
+        let peak = d.iter().find(|x| x.0 == "peak_P1").expect("P1").1;
+        assert_eq!(peak, coarse.probes[0].1.smoothed_max / alike - 1.0);
+        // A narrower window than the reference's own leaves it as it is.
+        assert_eq!(reference.figures_at(1e-3), *reference.figures());
     }
 }

@@ -72,7 +72,7 @@ pub const PRESETS: [Preset; 4] = [
     Preset {
         name: "live",
         label: "Live: l0 = 0.02 m, Courant 0.4, tolerance 1e-3, Δt ≤ 4 ms",
-        measured: "1.0-3.5× real time (slow and fast days here); force +2.0% of Fine, P1..P5 peaks -27..+3%, probe noise 0.14-0.39 q",
+        measured: "1.0-3.5× real time (slow and fast days here); force +1.6% of Fine, P1..P5 peaks -2..+18% (Fine smoothed alike, over 8 ms; another start a fraction of a spacing off moves them by up to 2.5x), probe noise 0.14-0.41 q",
         l0: 0.02,
         courant: 0.4,
         ppe_tolerance: 1e-3,
@@ -81,7 +81,7 @@ pub const PRESETS: [Preset; 4] = [
     Preset {
         name: "balanced",
         label: "Balanced: l0 = 0.015 m, Courant 0.2, tolerance 1e-3",
-        measured: "0.20-0.68× real time; force +1.6% of Fine, P1..P5 peaks +6..+87%, probe noise 0.11-0.17 q",
+        measured: "0.20-0.68× real time; force +1.8% of Fine, P1..P5 peaks +14..+23%, probe noise 0.12-0.18 q",
         l0: 0.015,
         courant: 0.2,
         ppe_tolerance: 1e-3,
@@ -90,7 +90,7 @@ pub const PRESETS: [Preset; 4] = [
     Preset {
         name: "paper",
         label: "Paper: l0 = 0.01 m, Courant 0.2, tolerance 1e-6",
-        measured: "0.09-0.27× real time; force +0.2% of Fine, P1..P5 peaks -6..+52%, probe noise 0.08-0.27 q",
+        measured: "0.09-0.27× real time; force +0.5% of Fine, P1..P5 peaks -6..+28%, probe noise 0.08-0.27 q",
         l0: 0.01,
         courant: 0.2,
         ppe_tolerance: 1e-6,
@@ -99,7 +99,7 @@ pub const PRESETS: [Preset; 4] = [
     Preset {
         name: "fine",
         label: "Fine: l0 = 0.005 m, Courant 0.2, tolerance 1e-6 (slow)",
-        measured: "0.010-0.033× real time; the reference the others are measured against, probe noise 0.13-0.37 q",
+        measured: "0.010-0.033× real time; the reference the others are measured against, probe noise 0.13-0.36 q",
         l0: 0.005,
         courant: 0.2,
         ppe_tolerance: 1e-6,

@@ -38,8 +38,9 @@ use crate::app::headless::{HeadlessError, HeadlessOptions, run_headless};
 use crate::case::{CaseFile, SHIPPED_CASES, build_scene, shipped_case};
 use crate::run::{ProbeHistory, is_noisy_quantity};
 use crate::validation::{
-    FineFigures, MetricError, hydrostatic_error, logvinovich_force_theory, martin_moyce_front, rms,
-    wagner_cp_theory, wagner_force_coefficient, wagner_probe_peaks, wedge_entry,
+    FineFigures, FineReference, MetricError, hydrostatic_error, logvinovich_force_theory,
+    martin_moyce_front, rms, wagner_cp_theory, wagner_force_coefficient, wagner_probe_peaks,
+    wedge_entry,
 };
 
 /// Why a sweep could not be read, run or collected.
@@ -109,7 +110,8 @@ pub enum Reference {
     /// The point named by `finest`: relative differences of the impact
     /// speed, the mean force after impact, the smoothed force's peak and
     /// the smoothed probe peaks (RMS over the probes); the error is the RMS
-    /// of the four.
+    /// of the four. The finest point's peaks are smoothed over the scored
+    /// point's window where that is wider (a coarser step's).
     Fine,
 }
 
@@ -127,7 +129,7 @@ impl Reference {
                 "RMS of (a) the force coefficient F/(ρV³t) fitted over 0.01..0.04 s after contact against the modified Logvinovich model's (15.09 at 30°; Wagner's (π³/4)cot²β overstates it) and (b) the RMS relative error of the smoothed face-probe peaks against Wagner's Cp_max·½ρV²"
             }
             Reference::Fine => {
-                "RMS of the relative differences from the finest point: impact speed, mean force after impact, peak of the smoothed force, smoothed probe peaks (RMS over probes)"
+                "RMS of the relative differences from the finest point: impact speed, mean force after impact, peak of the smoothed force, smoothed probe peaks (RMS over probes), the finest point smoothed over each point's window where that is wider"
             }
         }
     }
@@ -652,7 +654,7 @@ fn fine_figures(record: &Record, case: &CaseFile) -> FineFigures {
 struct Scorer<'a> {
     sweep: &'a Sweep,
     noise_columns: Vec<String>,
-    finest: Option<FineFigures>,
+    finest: Option<FineReference>,
 }
 
 impl<'a> Scorer<'a> {
@@ -818,7 +820,7 @@ impl<'a> Scorer<'a> {
                     .finest
                     .as_ref()
                     .ok_or("the finest point has no finished run")?;
-                let d = fine_figures(record, case).differences(finest);
+                let d = finest.differences(&fine_figures(record, case));
                 let get = |name: &str| d.iter().find(|x| x.0 == name).map(|x| x.1);
                 let peaks: Vec<f64> = d
                     .iter()
@@ -849,7 +851,13 @@ impl<'a> Scorer<'a> {
         if let PointState::Done(_) = point_state(point, &folder)
             && let Ok(record) = read_record(&folder)
         {
-            self.finest = Some(fine_figures(&record, &point.case));
+            let wedge = &record.summary["wedge"];
+            self.finest = Some(FineReference::new(
+                record.history,
+                wedge["impact_time"].as_f64(),
+                wedge["impact_velocity"].as_f64(),
+                point.case.output.noise_window,
+            ));
         }
     }
 
