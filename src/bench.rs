@@ -1,7 +1,7 @@
 //! The solver benchmark (`mps-lab --bench`, also `cargo bench`): median
-//! wall time per step and per phase, and particle-steps per second, for the
-//! dam break at two resolutions and a still tank of the paper's size, on 1
-//! and 2 solver threads. No Bevy: it times the solver alone.
+//! wall time per step and per phase, and particle-steps per second, for
+//! MPS-Basic's dam break (615 particles), the dam break at two resolutions
+//! and a still tank of the paper's size, on 1 and 2 solver threads. No Bevy: it times the solver alone.
 //!
 //! `mps-lab --bench-accuracy` measures the sandbox's accuracy presets on the
 //! paper's 45° drop: what each costs and how far its results lie from the
@@ -69,12 +69,21 @@ pub enum BenchError {
 const DAM_BREAK: &str = include_str!("../cases/dam_break.toml");
 const WEDGE45: &str = include_str!("../cases/wedge45_drop.toml");
 const HYDROSTATIC: &str = include_str!("../cases/hydrostatic.toml");
+const PEER_DAM_BREAK: &str = include_str!("../benches/peer_dam_break.toml");
 
-/// The standard scenes: dam break at a/l0 = 20 and 40, and a still tank
+/// The standard scenes: MPS-Basic's dam break (the smallest, where thread
+/// overhead weighs most), the dam break at a/l0 = 20 and 40, and a still tank
 /// 1.0 m × 0.52 m at l0 = 0.01 m with the paper's settings (Δt ≤ 1 ms), about 6000 particles.
 pub fn standard_cases() -> Vec<BenchCase> {
     let set = |v: &[&str]| v.iter().map(|s| s.to_string()).collect::<Vec<_>>();
     vec![
+        BenchCase {
+            name: "MPS-Basic's dam break".into(),
+            text: PEER_DAM_BREAK,
+            overrides: vec![],
+            warmup_steps: 20,
+            timed_steps: 400,
+        },
         BenchCase {
             name: "dam_break a/l0=20".into(),
             text: DAM_BREAK,

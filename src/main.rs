@@ -111,8 +111,9 @@ struct Cli {
     /// Window: log frames/s, steps/s and the real-time factor to stderr once a second.
     #[arg(long)]
     stats: bool,
-    /// Run the solver benchmark (dam break at two resolutions, a ~6000
-    /// particle still tank; 1 and 2 threads) and print medians; with
+    /// Run the solver benchmark (MPS-Basic's 615-particle dam break, the
+    /// dam break at two resolutions, a ~6000 particle still tank; 1 and 2
+    /// threads) and print medians; with
     /// `--out DIR` also write `DIR/bench.json`.
     #[arg(long)]
     bench: bool,
