@@ -260,7 +260,7 @@ fn the_written_case_repeats_the_run_exactly() {
 }
 
 /// `--preset` sets l0, the Courant number, the PPE tolerance and the time
-/// step's cap before `--set`; an unknown name is refused with the names
+/// step's cap (Live also the surface condition) before `--set`; an unknown name is refused with the names
 /// allowed.
 #[test]
 fn a_preset_sets_the_solver_before_the_overrides() {
@@ -287,6 +287,10 @@ fn a_preset_sets_the_solver_before_the_overrides() {
     );
     assert!(case.contains("ppe_tolerance = 0.001\n"), "{case}");
     assert!(case.contains("max_dt = 0.004\n"), "{case}");
+    assert!(
+        case.contains("surface_condition = \"soft\"\n"),
+        "Live sets the soft surface condition: {case}"
+    );
 
     let output = mps_lab(&["--no-window", "--preset", "turbo"]);
     assert_eq!(output.status.code(), Some(2));

@@ -81,6 +81,9 @@ pub struct PanelState {
     pub vtk_dir: Option<PathBuf>,
     /// The last file operation's outcome: text, and whether it failed.
     pub message: Option<(String, bool)>,
+    /// The case's own free-surface condition while a preset that sets one
+    /// (Live) has replaced it: a preset that does not set it puts it back.
+    case_surface: Option<SurfaceCondition>,
     /// Re-apply the live settings after the next rebuild (reset and drop
     /// keep them; a loaded case brings its own).
     keep_live: bool,
@@ -115,6 +118,7 @@ impl PanelState {
             vtk_interval: 0.01,
             vtk_dir: None,
             message: None,
+            case_surface: None,
             keep_live: false,
             vtk_reply: None,
         };
@@ -421,7 +425,8 @@ fn run_section(ui: &mut egui::Ui, p: &mut PanelParams, state: &mut PanelState) {
                     })
                     .response
                     .on_hover_text(
-                        "Sets solver.l0, courant, ppe_tolerance and max_dt and resets \
+                        "Sets solver.l0, courant, ppe_tolerance and max_dt (Live also the soft \
+                         surface condition; the others put the case's own back) and resets \
                          (also `--preset NAME`). What each costs and how far it lies from \
                          Fine: `mps-lab --bench-accuracy` (docs/benchmarks.md); the trade \
                          table behind them: docs/trade.md.",
@@ -429,10 +434,7 @@ fn run_section(ui: &mut egui::Ui, p: &mut PanelParams, state: &mut PanelState) {
             });
             if let Some(preset) = chosen {
                 let mut case = state.case_with_live(&p.run.0);
-                case.solver.l0 = preset.l0;
-                case.solver.courant = preset.courant;
-                case.solver.ppe_tolerance = preset.ppe_tolerance;
-                case.solver.max_dt = preset.max_dt;
+                preset.apply_to(&mut case.solver, &mut state.case_surface);
                 load_modified(p, state, case);
             }
         });
@@ -645,6 +647,8 @@ fn solver_section(ui: &mut egui::Ui, p: &mut PanelParams, state: &mut PanelState
                 case.solver.surface_condition = state.surface_condition;
                 case.solver.sound_speed = state.sound_speed;
                 case.fluid.initial_pressure = state.initial_pressure;
+                // The condition chosen here is the case's own from now on.
+                state.case_surface = None;
                 load_modified(p, state, case);
             }
         });
@@ -994,6 +998,7 @@ fn open_case(p: &mut PanelParams, state: &mut PanelState) {
     match CaseFile::load(&path, &[]) {
         Ok(case) => {
             state.message = Some((format!("opened {}", path.display()), false));
+            state.case_surface = None;
             p.commands.write(SimCommand::Load {
                 case: Box::new(case),
                 source: path.display().to_string(),

@@ -12,7 +12,7 @@ pub use overrides::apply_override;
 
 /// One of the sandbox's speed-versus-accuracy presets: the spacing, the
 /// Courant number, the pressure-solve tolerance and the largest time step
-/// it sets.
+/// it sets, and for Live the free-surface condition.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Preset {
     /// `--preset` name.
@@ -31,6 +31,9 @@ pub struct Preset {
     pub ppe_tolerance: f64,
     /// `solver.max_dt`, s.
     pub max_dt: f64,
+    /// `solver.surface_condition`, where the preset sets it (else the
+    /// case's own).
+    pub surface_condition: Option<crate::mps::SurfaceCondition>,
 }
 
 impl Preset {
@@ -42,6 +45,15 @@ impl Preset {
             format!("solver.ppe_tolerance={:e}", self.ppe_tolerance),
             format!("solver.max_dt={:e}", self.max_dt),
         ]
+        .into_iter()
+        .chain(self.surface_condition.map(|c| {
+            let name = match c {
+                crate::mps::SurfaceCondition::Dirichlet => "dirichlet",
+                crate::mps::SurfaceCondition::Soft => "soft",
+            };
+            format!("solver.surface_condition={name}")
+        }))
+        .collect()
     }
 
     /// Whether `solver` is set as this preset sets it.
@@ -50,6 +62,35 @@ impl Preset {
             && (solver.courant - self.courant).abs() < 1e-12
             && (solver.ppe_tolerance / self.ppe_tolerance - 1.0).abs() < 1e-9
             && (solver.max_dt / self.max_dt - 1.0).abs() < 1e-9
+            && self
+                .surface_condition
+                .is_none_or(|c| c == solver.surface_condition)
+    }
+
+    /// Sets `solver` as this preset does, for the panel, where presets are
+    /// chosen one after another on the running case: `saved` keeps the
+    /// case's own surface condition while a preset that sets one (Live)
+    /// has replaced it, and a preset that does not set it puts it back.
+    pub fn apply_to(
+        &self,
+        solver: &mut crate::mps::SolverSettings,
+        saved: &mut Option<crate::mps::SurfaceCondition>,
+    ) {
+        solver.l0 = self.l0;
+        solver.courant = self.courant;
+        solver.ppe_tolerance = self.ppe_tolerance;
+        solver.max_dt = self.max_dt;
+        match self.surface_condition {
+            Some(condition) => {
+                saved.get_or_insert(solver.surface_condition);
+                solver.surface_condition = condition;
+            }
+            None => {
+                if let Some(own) = saved.take() {
+                    solver.surface_condition = own;
+                }
+            }
+        }
     }
 
     /// The preset called `name`.
@@ -65,18 +106,24 @@ impl Preset {
 /// error as 0.2 (those sweeps ran with `max_dt` = 2 ms; at 1 ms the cap,
 /// not the Courant number, sets the step). Live caps Δt at 4 ms, which
 /// falling and a slow entry reach and a fast one does not (Courant 0.4
-/// sets it): the one preset that runs the 45° drop in real time here, at
-/// the cost of noisier probes. `mps-lab --bench-accuracy` measures each on
-/// the 45° drop.
+/// sets it): the one preset that runs the 45° drop in real time here.
+/// Live also keeps free-surface particles in the pressure equation (the
+/// soft condition): at its spacing and step that lowers the probe noise
+/// from 0.11-1.38 to 0.07-0.25 q and brings its peaks, on means over 25
+/// starts, from +20..+27 % to -9..+14 % of Fine's (which the soft condition
+/// moves by under 4 %); at a 1-2 ms step the soft condition's peaks rise
+/// again (docs/benchmarks.md, "Live against Fine"). `mps-lab
+/// --bench-accuracy` measures each on the 45° drop.
 pub const PRESETS: [Preset; 4] = [
     Preset {
         name: "live",
-        label: "Live: l0 = 0.02 m, Courant 0.4, tolerance 1e-3, Δt ≤ 4 ms",
-        measured: "1.0-3.5× real time (slow and fast days here); force +1.6% of Fine, P1..P5 peaks -2..+18% (Fine smoothed alike, over 8 ms; another start a fraction of a spacing off moves them by up to 2.5x), probe noise 0.14-0.41 q",
+        label: "Live: l0 = 0.02 m, Courant 0.4, tolerance 1e-3, Δt ≤ 4 ms, soft surface",
+        measured: "about 4× real time (1.2× on slow days here); force +2.4% of Fine, P1..P5 peaks -9..+14% on means over 25 starts (+2..+23% in one run; Fine smoothed alike, over 8 ms), probe noise 0.07-0.25 q",
         l0: 0.02,
         courant: 0.4,
         ppe_tolerance: 1e-3,
         max_dt: 4e-3,
+        surface_condition: Some(crate::mps::SurfaceCondition::Soft),
     },
     Preset {
         name: "balanced",
@@ -86,6 +133,7 @@ pub const PRESETS: [Preset; 4] = [
         courant: 0.2,
         ppe_tolerance: 1e-3,
         max_dt: 1e-3,
+        surface_condition: None,
     },
     Preset {
         name: "paper",
@@ -95,6 +143,7 @@ pub const PRESETS: [Preset; 4] = [
         courant: 0.2,
         ppe_tolerance: 1e-6,
         max_dt: 1e-3,
+        surface_condition: None,
     },
     Preset {
         name: "fine",
@@ -104,6 +153,7 @@ pub const PRESETS: [Preset; 4] = [
         courant: 0.2,
         ppe_tolerance: 1e-6,
         max_dt: 1e-3,
+        surface_condition: None,
     },
 ];
 
@@ -947,5 +997,49 @@ fn fmt_num(x: f64) -> String {
         format!("{x:e}")
     } else {
         format!("{r}")
+    }
+}
+
+#[cfg(test)]
+mod preset_tests {
+    use super::*;
+    use crate::mps::{SolverSettings, SurfaceCondition};
+
+    #[test]
+    fn live_sets_the_soft_condition_and_the_next_preset_puts_the_case_own_back() {
+        let live = Preset::named("live").expect("live");
+        let paper = Preset::named("paper").expect("paper");
+        let mut solver = SolverSettings::default();
+        assert_eq!(solver.surface_condition, SurfaceCondition::Dirichlet);
+        let mut saved = None;
+        live.apply_to(&mut solver, &mut saved);
+        assert_eq!(solver.surface_condition, SurfaceCondition::Soft);
+        assert!(live.matches(&solver) && !paper.matches(&solver));
+        // Live again keeps what the case had before the first Live.
+        live.apply_to(&mut solver, &mut saved);
+        assert_eq!(saved, Some(SurfaceCondition::Dirichlet));
+        paper.apply_to(&mut solver, &mut saved);
+        assert_eq!(solver.surface_condition, SurfaceCondition::Dirichlet);
+        assert_eq!(saved, None);
+        assert!(paper.matches(&solver) && !live.matches(&solver));
+        assert_eq!(solver.l0, paper.l0);
+        // On a case that is soft already, Paper leaves it soft.
+        let mut soft = SolverSettings {
+            surface_condition: SurfaceCondition::Soft,
+            ..SolverSettings::default()
+        };
+        paper.apply_to(&mut soft, &mut None);
+        assert_eq!(soft.surface_condition, SurfaceCondition::Soft);
+        // The command line's overrides say the same.
+        assert!(
+            live.overrides()
+                .contains(&"solver.surface_condition=soft".to_string())
+        );
+        assert!(
+            !paper
+                .overrides()
+                .iter()
+                .any(|o| o.starts_with("solver.surface_condition"))
+        );
     }
 }
