@@ -26,7 +26,7 @@ use crate::mps::{
     LaplacianModel, LiveSettings, PressureSource, SurfaceCondition, SurfaceDetection,
 };
 use crate::run::Run;
-use crate::signal::{min_max_points, moving_mean};
+use crate::signal::{effective_width, min_max_points, moving_mean};
 
 /// Runs of rows each plotted line is cut into (each drawn as its lowest and
 /// highest point, see [`crate::signal::min_max_points`]), per point of the
@@ -806,7 +806,10 @@ fn raw_and_smoothed(
     let colour = COLOURS[k % COLOURS.len()];
     let faint = egui::Color32::from_rgba_unmultiplied(colour.r(), colour.g(), colour.b(), 60);
     let (times, values) = column_series(run, column);
-    let smoothed = moving_mean(&times, &values, run.case().output.noise_window);
+    // The window summary.json's noise figure uses: wider where the steps
+    // are longer than the case's window (Live's 4 ms steps: 8 ms).
+    let window = effective_width(&times, run.case().output.noise_window);
+    let smoothed = moving_mean(&times, &values, window);
     let raw = min_max_points(&times, &values, buckets);
     let smoothed = min_max_points(&times, &smoothed, buckets);
     plot.line(
@@ -830,9 +833,11 @@ fn plots_section(ui: &mut egui::Ui, run: &RunHandle) {
                 .filter(|&c| h.columns[c].starts_with('P') && h.columns[c].ends_with("[Pa]"))
                 .collect();
             if !pressure.is_empty() {
+                let times: Vec<f64> = h.rows.iter().map(|r| r[0]).collect();
+                let window = effective_width(&times, run.case().output.noise_window);
                 ui.label(format!(
                     "Probe pressure [Pa] vs t [s]: raw (faint) and its {:.1} ms moving mean",
-                    run.case().output.noise_window * 1e3
+                    window * 1e3
                 ));
                 let buckets = plot_runs(ui.available_width());
                 Plot::new("pressure")
