@@ -1,7 +1,8 @@
 //! The solver benchmark (`mps-lab --bench`, also `cargo bench`): median
 //! wall time per step and per phase, and particle-steps per second, for
 //! MPS-Basic's dam break (615 particles), the dam break at two resolutions
-//! and a still tank of the paper's size, on 1 and 2 solver threads. No Bevy: it times the solver alone.
+//! and a still tank of the paper's size, on 1 and 2 solver threads. No
+//! Bevy: it times the solver alone.
 //!
 //! `mps-lab --bench-accuracy` measures the sandbox's accuracy presets on the
 //! paper's 45° drop: what each costs and how far its results lie from the

@@ -113,8 +113,8 @@ struct Cli {
     stats: bool,
     /// Run the solver benchmark (MPS-Basic's 615-particle dam break, the
     /// dam break at two resolutions, a ~6000 particle still tank; 1 and 2
-    /// threads) and print medians; with
-    /// `--out DIR` also write `DIR/bench.json`.
+    /// threads) and print medians; with `--out DIR` also write
+    /// `DIR/bench.json`.
     #[arg(long)]
     bench: bool,
     /// Measure the sandbox's accuracy presets (l0 = 0.02 / 0.01 / 0.005 m) on
