@@ -128,7 +128,7 @@ pub const PRESETS: [Preset; 4] = [
     Preset {
         name: "balanced",
         label: "Balanced: l0 = 0.015 m, Courant 0.2, tolerance 1e-3",
-        measured: "0.20-0.68× real time; force +1.8% of Fine, P1..P5 peaks +14..+23%, probe noise 0.12-0.18 q",
+        measured: "0.20-0.68× real time; force +1.5% of Fine, P1..P5 peaks +15..+42% on means over 9 starts (+14..+23% in one run), probe noise 0.08-0.26 q",
         l0: 0.015,
         courant: 0.2,
         ppe_tolerance: 1e-3,
@@ -138,7 +138,7 @@ pub const PRESETS: [Preset; 4] = [
     Preset {
         name: "paper",
         label: "Paper: l0 = 0.01 m, Courant 0.2, tolerance 1e-6",
-        measured: "0.09-0.27× real time; force +0.5% of Fine, P1..P5 peaks -6..+28%, probe noise 0.08-0.27 q",
+        measured: "0.09-0.27× real time; force +0.2% of Fine, P1..P5 peaks -3..+24% on means over 9 starts (-6..+28% in one run), probe noise 0.06-0.36 q",
         l0: 0.01,
         courant: 0.2,
         ppe_tolerance: 1e-6,
