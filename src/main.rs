@@ -47,7 +47,8 @@ struct Cli {
     #[arg(long)]
     until: Option<f64>,
     /// Speed-versus-accuracy preset, applied before `--set`: `live`,
-    /// `balanced`, `paper` or `fine` (l0, Courant number and PPE tolerance;
+    /// `balanced`, `paper` or `fine` (l0, Courant number, PPE tolerance and
+    /// the time step's cap; Live also the soft surface condition;
     /// docs/benchmarks.md).
     #[arg(long, value_name = "NAME", value_parser = ["live", "balanced", "paper", "fine"])]
     preset: Option<String>,
