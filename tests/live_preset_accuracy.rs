@@ -21,6 +21,7 @@
 use mps_lab::case::{CaseFile, DEFAULT_CASE, Preset};
 use mps_lab::run::Run;
 use mps_lab::signal::moving_mean;
+use mps_lab::validation::mean_over;
 
 /// Smoothing width, s.
 const WINDOW: f64 = 8e-3;
@@ -62,14 +63,8 @@ fn run(preset: &str, up: f64, right: f64) -> ([f64; 5], f64, f64) {
             / q
     });
     let force = h.column("wedge_fy").expect("the force column");
-    let (mut sum, mut weight) = (0.0, 0.0);
-    for w in h.rows.windows(2) {
-        if w[1][0] >= impact {
-            sum += w[1][force] * (w[1][0] - w[0][0]);
-            weight += w[1][0] - w[0][0];
-        }
-    }
-    (peaks, speed, sum / weight)
+    let end = times.last().copied().unwrap_or(impact);
+    (peaks, speed, mean_over(h, force, impact, end))
 }
 
 /// Means over `starts` of [`run`]'s figures.

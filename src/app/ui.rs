@@ -783,17 +783,17 @@ fn series(run: &RunHandle, column: usize, buckets: usize) -> Vec<[f64; 2]> {
     min_max_points(&times, &values, buckets)
 }
 
-/// A raw signal drawn faint with its centred moving mean over the case's
-/// noise window (smoothed over every row, then thinned for drawing into
-/// `buckets` runs) over it, in one colour. The column is read from the
-/// history once for both lines.
+/// A raw signal drawn faint with its centred moving mean over `window` s
+/// (smoothed over every row, then thinned for drawing into `buckets` runs)
+/// over it, in one colour. The column is read from the history once for
+/// both lines.
 fn raw_and_smoothed(
     plot: &mut egui_plot::PlotUi,
     run: &RunHandle,
     column: usize,
     name: &str,
     k: usize,
-    buckets: usize,
+    (window, buckets): (f64, usize),
 ) {
     const COLOURS: [egui::Color32; 6] = [
         egui::Color32::from_rgb(31, 119, 180),
@@ -806,9 +806,6 @@ fn raw_and_smoothed(
     let colour = COLOURS[k % COLOURS.len()];
     let faint = egui::Color32::from_rgba_unmultiplied(colour.r(), colour.g(), colour.b(), 60);
     let (times, values) = column_series(run, column);
-    // The window summary.json's noise figure uses: wider where the steps
-    // are longer than the case's window (Live's 4 ms steps: 8 ms).
-    let window = effective_width(&times, run.case().output.noise_window);
     let smoothed = moving_mean(&times, &values, window);
     let raw = min_max_points(&times, &values, buckets);
     let smoothed = min_max_points(&times, &smoothed, buckets);
@@ -829,12 +826,14 @@ fn plots_section(ui: &mut egui::Ui, run: &RunHandle) {
         .default_open(true)
         .show(ui, |ui| {
             let h = run.history();
+            // The window summary.json's noise figure uses: wider where the
+            // steps are longer than the case's window (Live's 4 ms steps: 8 ms).
+            let times: Vec<f64> = h.rows.iter().map(|r| r[0]).collect();
+            let window = effective_width(&times, run.case().output.noise_window);
             let pressure: Vec<usize> = (1..h.columns.len())
                 .filter(|&c| h.columns[c].starts_with('P') && h.columns[c].ends_with("[Pa]"))
                 .collect();
             if !pressure.is_empty() {
-                let times: Vec<f64> = h.rows.iter().map(|r| r[0]).collect();
-                let window = effective_width(&times, run.case().output.noise_window);
                 ui.label(format!(
                     "Probe pressure [Pa] vs t [s]: raw (faint) and its {:.1} ms moving mean",
                     window * 1e3
@@ -846,7 +845,7 @@ fn plots_section(ui: &mut egui::Ui, run: &RunHandle) {
                     .show(ui, |plot| {
                         for (k, &c) in pressure.iter().enumerate() {
                             let name = h.columns[c].trim_end_matches("[Pa]").to_string();
-                            raw_and_smoothed(plot, run, c, &name, k, buckets);
+                            raw_and_smoothed(plot, run, c, &name, k, (window, buckets));
                         }
                     });
             }
@@ -861,7 +860,7 @@ fn plots_section(ui: &mut egui::Ui, run: &RunHandle) {
                         let buckets = plot_runs(ui.available_width());
                         Plot::new(prefix).height(100.0).show(ui, |plot| {
                             if prefix == "wedge_fy" {
-                                raw_and_smoothed(plot, run, c, prefix, 0, buckets);
+                                raw_and_smoothed(plot, run, c, prefix, 0, (window, buckets));
                             } else {
                                 let points = series(run, c, buckets);
                                 plot.line(Line::new(prefix, PlotPoints::from(points)));

@@ -640,14 +640,24 @@ fn read_record(dir: &Path) -> Result<Record, String> {
     Ok(Record { history, summary })
 }
 
-fn fine_figures(record: &Record, case: &CaseFile) -> FineFigures {
+/// A record's impact time and speed, from its summary.
+fn impact(record: &Record) -> (Option<f64>, Option<f64>) {
     let wedge = &record.summary["wedge"];
-    FineFigures::from_record(
-        &record.history,
+    (
         wedge["impact_time"].as_f64(),
         wedge["impact_velocity"].as_f64(),
-        case.output.noise_window,
     )
+}
+
+fn fine_figures(record: &Record, case: &CaseFile) -> FineFigures {
+    let (time, speed) = impact(record);
+    FineFigures::from_record(&record.history, time, speed, case.output.noise_window)
+}
+
+/// The finest point's record kept whole, to smooth it as each point is.
+fn fine_reference(record: Record, case: &CaseFile) -> FineReference {
+    let (time, speed) = impact(&record);
+    FineReference::new(record.history, time, speed, case.output.noise_window)
 }
 
 /// The sweep's table columns and how to fill them.
@@ -851,13 +861,7 @@ impl<'a> Scorer<'a> {
         if let PointState::Done(_) = point_state(point, &folder)
             && let Ok(record) = read_record(&folder)
         {
-            let wedge = &record.summary["wedge"];
-            self.finest = Some(FineReference::new(
-                record.history,
-                wedge["impact_time"].as_f64(),
-                wedge["impact_velocity"].as_f64(),
-                point.case.output.noise_window,
-            ));
+            self.finest = Some(fine_reference(record, &point.case));
         }
     }
 
