@@ -232,6 +232,65 @@ fn logvinovich_zero(deadrise: f64) -> f64 {
     (1.0 - 1.0 / (u * u)).sqrt()
 }
 
+/// Where Wagner's jet-root solution puts its peak, the constant `k` of
+/// [`wagner_composite_pressure`]: 5 puts it at the outer solution's `c`.
+pub const WAGNER_ROOT_AT_C: f64 = 5.0;
+
+/// Wagner's composite pressure on the face of a wedge entering still water
+/// at constant speed `V`, Pa, at horizontal distance `x` (m) from the keel,
+/// `t` (s) after contact, β the deadrise (rad), ρ the density.
+///
+/// The outer solution `ρ V c ċ / √(c² − x²)` (`c = (π/2) V t cot β`) is
+/// infinite at the wetted edge; near it Wagner's (1932) jet-root solution
+/// holds, given by a parameter `τ > 0`:
+///
+/// `p = ½ ρ ċ² · 4√τ / (1 + √τ)²` at `(x − c)/δ = −(τ + 4√τ + ln τ − k)/π`,
+///
+/// with `δ = π V² c / (8 ċ²) = V t tanβ / 4` the jet's thickness, the value
+/// at which both solutions share the part `2 ρ ċ² √(δ / (π (c − x)))` near
+/// the edge. The composite is outer + inner − common inside `c`, the inner
+/// one alone beyond it (the jet, where the pressure falls to 0). The root's
+/// peak is `½ ρ ċ²`, Wagner's `Cp_max`. `k` places that peak relative to
+/// `c` (at `(k − 5)δ/π`; [`WAGNER_ROOT_AT_C`] puts it at `c`) and sets how
+/// far the inner solution's tail departs from the outer one; its value
+/// follows from matching at the next order, which is not done here, so
+/// the tests that use this composite take two values (5 and −1) and ask
+/// the same of both. At 30° (`δ/c = tan²β/2π = 0.053`, not small) the
+/// composite carries 0.76–0.81 of the outer solution's force. It is the
+/// signal without noise the face probes' noise figure is calibrated
+/// against (docs/pressure.md, "What Wagner's own pressure reads as").
+pub fn wagner_composite_pressure(
+    deadrise: f64,
+    speed: f64,
+    density: f64,
+    x: f64,
+    t: f64,
+    k: f64,
+) -> f64 {
+    if t <= 0.0 {
+        return 0.0;
+    }
+    let c_dot = wagner_width_slope(speed, deadrise);
+    let c = c_dot * t;
+    let delta = speed * t * deadrise.tan() / 4.0;
+    // τ from (x − c)/δ: u = ln τ, and τ + 4√τ + ln τ rises with u.
+    let target = k - PI * (x - c) / delta;
+    let (mut lo, mut hi) = (-700.0f64, 700.0f64);
+    for _ in 0..200 {
+        let u = 0.5 * (lo + hi);
+        let value = u.exp() + 4.0 * (0.5 * u).exp() + u;
+        if value < target { lo = u } else { hi = u }
+    }
+    let root = (0.5 * (lo + hi)).exp().sqrt();
+    let inner = 0.5 * density * c_dot * c_dot * 4.0 * root / (1.0 + root).powi(2);
+    if x >= c {
+        return inner;
+    }
+    let outer = density * speed * c * c_dot / (c * c - x * x).sqrt();
+    let common = 2.0 * density * c_dot * c_dot * (delta / (PI * (c - x))).sqrt();
+    outer + inner - common
+}
+
 /// Wagner's wetted half-width growth `dc/dt = (π/2) V cot β`, m/s.
 pub fn wagner_width_slope(speed: f64, deadrise: f64) -> f64 {
     FRAC_PI_2 * speed / deadrise.tan()
@@ -759,5 +818,81 @@ mod tests {
         assert_eq!(peak, coarse.probes[0].1.smoothed_max / alike - 1.0);
         // A narrower window than the reference's own leaves it as it is.
         assert_eq!(reference.figures_at(1e-3), *reference.figures());
+    }
+    #[test]
+    fn wagners_composite_peaks_near_cp_max_and_joins_the_outer_solution() {
+        let (beta, v, rho, t) = (30f64.to_radians(), 1.0, 1000.0, 0.02);
+        let q = 0.5 * rho * v * v;
+        let c_dot = wagner_width_slope(v, beta);
+        let c = c_dot * t;
+        let delta = v * t * beta.tan() / 4.0;
+        for k in [WAGNER_ROOT_AT_C, -1.0] {
+            let p = |x: f64| wagner_composite_pressure(beta, v, rho, x, t, k);
+            // The jet root's own peak is Wagner's Cp_max; the outer
+            // solution's remainder just inside c adds 1.4 % (k = 5) to
+            // 4.4 % (k = -1) at 30°.
+            let peak = (0..=4000)
+                .map(|i| p(c * (0.8 + 0.4 * i as f64 / 4000.0)))
+                .fold(0.0, f64::max);
+            let cp = peak / q / wagner_cp_theory(beta);
+            assert!((1.0..1.05).contains(&cp), "k {k}: peak {cp:.4} of Cp_max");
+            if k == WAGNER_ROOT_AT_C {
+                assert!((p(c) / q / wagner_cp_theory(beta) - 1.0).abs() < 1e-9);
+            }
+            // At the keel, the outer solution's Cp = 2 ċ/V within 5 %
+            // (δ/c = 0.053 at 30° is not small).
+            let keel = p(0.0) / q / (2.0 * c_dot / v);
+            assert!((0.95..1.0).contains(&keel), "k {k}: keel {keel:.3}");
+            // On the jet, beyond the root, it falls towards 0.
+            assert!(p(c + 30.0 * delta) < 0.05 * peak);
+        }
+    }
+
+    /// The face probes' noise figure, applied to Wagner's own pressure:
+    /// what it reads for a signal with no noise in it. The probe's
+    /// `(1 - r/r_e)²` average over body particles `l0` apart along the face
+    /// (r_e = 2.1 l0) and the summary's 2 ms window, at the 30° case's
+    /// probes (0.02 to 0.10 m along the face), to 45 ms after contact.
+    #[test]
+    fn wagners_own_pressure_reads_as_quiet_through_a_face_probe() {
+        use crate::mps::probes::probe_weight;
+        use crate::signal::noise_figure;
+        let (beta, v, rho) = (30f64.to_radians(), 1.0, 1000.0);
+        let q = 0.5 * rho * v * v;
+        let cp_max = wagner_cp_theory(beta);
+        for l0 in [0.005, 0.0025] {
+            for k in [WAGNER_ROOT_AT_C, -1.0] {
+                let radius = 2.1 * l0;
+                let dt = 2.5e-4;
+                let times: Vec<f64> = (0..=180).map(|i| i as f64 * dt).collect();
+                for s in [0.02, 0.04, 0.06, 0.08, 0.10] {
+                    let reading = |t: f64| {
+                        let (mut sum, mut weights) = (0.0, 0.0);
+                        for j in 0..=(0.2 / l0) as usize {
+                            let along = (j as f64 + 0.5) * l0;
+                            let w = probe_weight((along - s).abs(), radius);
+                            let x = along * beta.cos();
+                            sum += w * wagner_composite_pressure(beta, v, rho, x, t, k);
+                            weights += w;
+                        }
+                        sum / weights
+                    };
+                    let values: Vec<f64> = times.iter().map(|&t| reading(t)).collect();
+                    let f = noise_figure(&times, &values, 2e-3);
+                    let (noise, peak) = (f.noise / q, f.smoothed_max / q / cp_max);
+                    println!(
+                        "l0 {l0}, k {k}, probe at {s} m: noise {noise:.3} q, smoothed peak {peak:.3} of Cp_max"
+                    );
+                    assert!(
+                        noise < 0.2,
+                        "l0 {l0}, k {k}, probe at {s} m: noise {noise:.3} q"
+                    );
+                    assert!(
+                        (peak - 1.0).abs() < 0.15,
+                        "l0 {l0}, k {k}, probe at {s} m: smoothed peak {peak:.3} of Cp_max"
+                    );
+                }
+            }
+        }
     }
 }

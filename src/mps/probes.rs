@@ -117,6 +117,16 @@ impl Probe {
     }
 }
 
+/// A pressure probe's weight for a particle `r` (m) from its point: `(1 -
+/// r/radius)²` within `radius`, 0 beyond.
+pub fn probe_weight(r: f64, radius: f64) -> f64 {
+    if r < radius {
+        (1.0 - r / radius).powi(2)
+    } else {
+        0.0
+    }
+}
+
 /// Weighted pressure around `point` over the particles whose kind passes `counts`.
 pub fn point_pressure(
     sim: &Simulation,
@@ -133,7 +143,7 @@ pub fn point_pressure(
         }
         let r = (p.position[i] - point).length();
         if r < radius {
-            let w = (1.0 - r / radius).powi(2);
+            let w = probe_weight(r, radius);
             weight_sum += w;
             // A Dirichlet surface particle's pressure is 0; a soft one's is
             // its own.
