@@ -275,8 +275,12 @@ pub fn wagner_composite_pressure(
     let delta = speed * t * deadrise.tan() / 4.0;
     // τ from (x − c)/δ: u = ln τ, and τ + 4√τ + ln τ rises with u.
     let target = k - PI * (x - c) / delta;
-    let (mut lo, mut hi) = (-700.0f64, 700.0f64);
-    for _ in 0..200 {
+    // Far out on the jet τ underflows: the pressure there is 0.
+    if target < -60.0 {
+        return 0.0;
+    }
+    let (mut lo, mut hi) = (-60.0f64, 60.0f64);
+    for _ in 0..64 {
         let u = 0.5 * (lo + hi);
         let value = u.exp() + 4.0 * (0.5 * u).exp() + u;
         if value < target { lo = u } else { hi = u }
@@ -289,6 +293,37 @@ pub fn wagner_composite_pressure(
     let outer = density * speed * c * c_dot / (c * c - x * x).sqrt();
     let common = 2.0 * density * c_dot * c_dot * (delta / (PI * (c - x))).sqrt();
     outer + inner - common
+}
+
+/// What a face probe `distance` (m) along the face from the keel reads of
+/// [`wagner_composite_pressure`], Pa, `t` s after contact: the probe's
+/// `(1 - r/radius)²`-weighted mean ([`crate::mps::probes::probe_weight`])
+/// over points `l0` apart along the face, where the body's surface
+/// particles lie.
+#[allow(clippy::too_many_arguments)]
+pub fn wagner_probe_reading(
+    deadrise: f64,
+    speed: f64,
+    density: f64,
+    l0: f64,
+    radius: f64,
+    distance: f64,
+    t: f64,
+    k: f64,
+) -> f64 {
+    let first = ((distance - radius) / l0).floor().max(0.0) as usize;
+    let last = ((distance + radius) / l0).ceil().max(0.0) as usize;
+    let (mut sum, mut weights) = (0.0, 0.0);
+    for j in first..=last {
+        let along = (j as f64 + 0.5) * l0;
+        let w = crate::mps::probes::probe_weight((along - distance).abs(), radius);
+        if w > 0.0 {
+            let x = along * deadrise.cos();
+            sum += w * wagner_composite_pressure(deadrise, speed, density, x, t, k);
+            weights += w;
+        }
+    }
+    if weights > 0.0 { sum / weights } else { 0.0 }
 }
 
 /// Wagner's wetted half-width growth `dc/dt = (π/2) V cot β`, m/s.
@@ -855,7 +890,6 @@ mod tests {
     /// probes (0.02 to 0.10 m along the face), to 45 ms after contact.
     #[test]
     fn wagners_own_pressure_reads_as_quiet_through_a_face_probe() {
-        use crate::mps::probes::probe_weight;
         use crate::signal::noise_figure;
         let (beta, v, rho) = (30f64.to_radians(), 1.0, 1000.0);
         let q = 0.5 * rho * v * v;
@@ -866,18 +900,10 @@ mod tests {
                 let dt = 2.5e-4;
                 let times: Vec<f64> = (0..=180).map(|i| i as f64 * dt).collect();
                 for s in [0.02, 0.04, 0.06, 0.08, 0.10] {
-                    let reading = |t: f64| {
-                        let (mut sum, mut weights) = (0.0, 0.0);
-                        for j in 0..=(0.2 / l0) as usize {
-                            let along = (j as f64 + 0.5) * l0;
-                            let w = probe_weight((along - s).abs(), radius);
-                            let x = along * beta.cos();
-                            sum += w * wagner_composite_pressure(beta, v, rho, x, t, k);
-                            weights += w;
-                        }
-                        sum / weights
-                    };
-                    let values: Vec<f64> = times.iter().map(|&t| reading(t)).collect();
+                    let values: Vec<f64> = times
+                        .iter()
+                        .map(|&t| wagner_probe_reading(beta, v, rho, l0, radius, s, t, k))
+                        .collect();
                     let f = noise_figure(&times, &values, 2e-3);
                     let (noise, peak) = (f.noise / q, f.smoothed_max / q / cp_max);
                     println!(

@@ -14,7 +14,7 @@ use std::sync::mpsc::{Receiver, TryRecvError};
 use bevy::prelude::*;
 use bevy_egui::input::EguiWantsInput;
 use bevy_egui::{EguiContexts, EguiPrimaryContextPass, egui};
-use egui_plot::{Legend, Line, Plot, PlotPoints};
+use egui_plot::{Legend, Line, LineStyle, Plot, PlotPoints};
 
 use super::render::{
     COLOUR_BAR_HEIGHT, ColourField, ColourSettings, SceneView, SoftwareRenderer, viridis,
@@ -783,6 +783,19 @@ fn series(run: &RunHandle, column: usize, buckets: usize) -> Vec<[f64; 2]> {
     min_max_points(&times, &values, buckets)
 }
 
+/// The `k`-th plotted line's colour.
+fn probe_colour(k: usize) -> egui::Color32 {
+    const COLOURS: [egui::Color32; 6] = [
+        egui::Color32::from_rgb(31, 119, 180),
+        egui::Color32::from_rgb(255, 127, 14),
+        egui::Color32::from_rgb(44, 160, 44),
+        egui::Color32::from_rgb(214, 39, 40),
+        egui::Color32::from_rgb(148, 103, 189),
+        egui::Color32::from_rgb(140, 86, 75),
+    ];
+    COLOURS[k % COLOURS.len()]
+}
+
 /// A raw signal drawn faint with its centred moving mean over `window` s
 /// (smoothed over every row, then thinned for drawing into `buckets` runs)
 /// over it, in one colour. The column is read from the history once for
@@ -795,15 +808,7 @@ fn raw_and_smoothed(
     k: usize,
     (window, buckets): (f64, usize),
 ) {
-    const COLOURS: [egui::Color32; 6] = [
-        egui::Color32::from_rgb(31, 119, 180),
-        egui::Color32::from_rgb(255, 127, 14),
-        egui::Color32::from_rgb(44, 160, 44),
-        egui::Color32::from_rgb(214, 39, 40),
-        egui::Color32::from_rgb(148, 103, 189),
-        egui::Color32::from_rgb(140, 86, 75),
-    ];
-    let colour = COLOURS[k % COLOURS.len()];
+    let colour = probe_colour(k);
     let faint = egui::Color32::from_rgba_unmultiplied(colour.r(), colour.g(), colour.b(), 60);
     let (times, values) = column_series(run, column);
     let smoothed = moving_mean(&times, &values, window);
@@ -838,6 +843,13 @@ fn plots_section(ui: &mut egui::Ui, run: &RunHandle) {
                     "Probe pressure [Pa] vs t [s]: raw (faint) and its {:.1} ms moving mean",
                     window * 1e3
                 ));
+                let wagner = run.wagner();
+                if !wagner.is_empty() {
+                    ui.label(
+                        "dashed: Wagner's composite solution (1932), read as the probe reads, \
+                         to the chine",
+                    );
+                }
                 let buckets = plot_runs(ui.available_width());
                 Plot::new("pressure")
                     .height(125.0)
@@ -846,6 +858,14 @@ fn plots_section(ui: &mut egui::Ui, run: &RunHandle) {
                         for (k, &c) in pressure.iter().enumerate() {
                             let name = h.columns[c].trim_end_matches("[Pa]").to_string();
                             raw_and_smoothed(plot, run, c, &name, k, (window, buckets));
+                            if let Some((_, points)) = wagner.iter().find(|(col, _)| *col == c) {
+                                plot.line(
+                                    Line::new("Wagner", PlotPoints::from(points.clone()))
+                                        .color(probe_colour(k))
+                                        .style(LineStyle::dashed_loose())
+                                        .width(1.5),
+                                );
+                            }
                         }
                     });
             }

@@ -16,6 +16,7 @@ use std::time::{Duration, Instant};
 use crate::case::CaseFile;
 use crate::mps::{LiveSettings, Particles, RigidBody, StepStats};
 use crate::run::{PpeSummary, ProbeHistory, RetrySummary, Run};
+use crate::validation;
 
 /// The run's state after a step, as drawn: a copy, so the frame never
 /// touches the solver's arrays.
@@ -137,6 +138,9 @@ pub struct RunInfo {
     pub water_level: f64,
     /// The probe history at the rebuild (columns and the t = 0 row).
     history: ProbeHistory,
+    /// Wagner's pressure at each face probe, `(history column, [t, Pa])`,
+    /// for a wedge entering at constant speed; empty otherwise.
+    pub wagner: Vec<(usize, Vec<[f64; 2]>)>,
 }
 
 impl RunInfo {
@@ -146,8 +150,57 @@ impl RunInfo {
             source: run.source().to_string(),
             water_level: run.water_level(),
             history: run.history().clone(),
+            wagner: wagner_curves(run),
         }
     }
+}
+
+/// Points of Wagner's composite pressure at each face probe, read as the
+/// probe reads the face ([`validation::wagner_probe_reading`]), from
+/// contact until the wetted half-width reaches the chine (where the theory
+/// ends) or the case ends; for a wedge entering at constant speed only
+/// (Wagner's solution assumes it). Computed once per run, off the frame.
+fn wagner_curves(run: &Run) -> Vec<(usize, Vec<[f64; 2]>)> {
+    const POINTS: usize = 400;
+    let case = run.case();
+    let (Ok((deadrise, speed, contact)), Some(wedge)) =
+        (validation::wedge_entry(case), case.wedge.as_ref())
+    else {
+        return Vec::new();
+    };
+    let sim = run.sim();
+    let (l0, radius) = (sim.l0(), sim.constants().number_density.radius);
+    let chine = 0.5 * wedge.breadth / validation::wagner_width_slope(speed, deadrise);
+    let span = chine.min(case.case.end_time - contact);
+    if span <= 0.0 {
+        return Vec::new();
+    }
+    let history = run.history();
+    wedge
+        .probe_distances
+        .iter()
+        .enumerate()
+        .filter_map(|(i, &distance)| {
+            let column = history.column(&format!("P{}[", i + 1))?;
+            let points = (0..=POINTS)
+                .map(|k| {
+                    let after = span * k as f64 / POINTS as f64;
+                    let p = validation::wagner_probe_reading(
+                        deadrise,
+                        speed,
+                        case.fluid.density,
+                        l0,
+                        radius,
+                        distance,
+                        after,
+                        validation::WAGNER_ROOT_AT_C,
+                    );
+                    [contact + after, p]
+                })
+                .collect();
+            Some((column, points))
+        })
+        .collect()
 }
 
 type Job = Box<dyn FnOnce(&mut Run) + Send>;
@@ -330,6 +383,11 @@ impl RunHandle {
     /// Still-water level, m.
     pub fn water_level(&self) -> f64 {
         self.info.water_level
+    }
+    /// Wagner's pressure at the face probes, for a constant-speed entry
+    /// ([`RunInfo::wagner`]).
+    pub fn wagner(&self) -> &[(usize, Vec<[f64; 2]>)] {
+        &self.info.wagner
     }
     /// Probe rows up to the latest frame.
     pub fn history(&self) -> &ProbeHistory {
@@ -616,5 +674,45 @@ mod tests {
         assert!((frame.weight_density - 5000.0).abs() < 1e-9);
         assert_eq!(frame.particles.len(), run.sim().particles().len());
         assert_eq!((frame.serial, frame.generation), (7, 1));
+    }
+
+    /// The constant-speed entry gets Wagner's curve at each face probe,
+    /// peaking near `Cp_max ½ρV²` once the root has passed it and cut at
+    /// the chine; a free fall gets none.
+    #[test]
+    fn wagners_curves_for_a_constant_speed_entry_only() {
+        let case = crate::case::CaseFile::parse(
+            include_str!("../../cases/wedge30_constant_velocity.toml"),
+            "wedge30",
+            &["solver.l0=0.01".into()],
+        )
+        .expect("valid");
+        let run = Run::new(case, "wedge30").expect("builds");
+        let curves = wagner_curves(&run);
+        assert_eq!(curves.len(), 5, "P1..P5");
+        let q = 0.5 * 1000.0;
+        let cp_max = validation::wagner_cp_theory(30f64.to_radians());
+        let chine = 0.15 / validation::wagner_width_slope(1.0, 30f64.to_radians());
+        for (k, (column, points)) in curves.iter().enumerate() {
+            assert_eq!(run.history().columns[*column], format!("P{}[Pa]", k + 1));
+            let peak = points.iter().map(|p| p[1]).fold(0.0, f64::max);
+            assert!(
+                (0.7..1.1).contains(&(peak / q / cp_max)),
+                "P{}: peak {:.2} of Cp_max",
+                k + 1,
+                peak / q / cp_max
+            );
+            let (first, last) = (points[0], points[points.len() - 1]);
+            assert!((first[0] - 0.005).abs() < 1e-12 && first[1] == 0.0);
+            assert!((last[0] - (0.005 + chine)).abs() < 1e-9);
+        }
+        let free_fall = crate::case::CaseFile::parse(
+            include_str!("../../cases/wedge45_drop.toml"),
+            "wedge45",
+            &["solver.l0=0.02".into()],
+        )
+        .expect("valid");
+        let run = Run::new(free_fall, "wedge45").expect("builds");
+        assert!(wagner_curves(&run).is_empty());
     }
 }
