@@ -854,6 +854,7 @@ mod tests {
         // A narrower window than the reference's own leaves it as it is.
         assert_eq!(reference.figures_at(1e-3), *reference.figures());
     }
+
     #[test]
     fn wagners_composite_peaks_near_cp_max_and_joins_the_outer_solution() {
         let (beta, v, rho, t) = (30f64.to_radians(), 1.0, 1000.0, 0.02);
@@ -890,7 +891,6 @@ mod tests {
     /// probes (0.02 to 0.10 m along the face), to 45 ms after contact.
     #[test]
     fn wagners_own_pressure_reads_as_quiet_through_a_face_probe() {
-        use crate::signal::noise_figure;
         let (beta, v, rho) = (30f64.to_radians(), 1.0, 1000.0);
         let q = 0.5 * rho * v * v;
         let cp_max = wagner_cp_theory(beta);
