@@ -7,7 +7,9 @@
 //!
 //! The noise figure is the summary's: the RMS of each probe's raw signal
 //! minus its centred moving mean (`output.noise_window`, 2 ms), over
-//! `q = ½ρV²`.
+//! `q = ½ρV²`. Each run also prints Wagner's composite pressure read by the
+//! same probes at the run's own sample times: an exact answer reads 0.04–0.14
+//! q by this figure (docs/pressure.md, "What Wagner's own pressure reads as").
 //!
 //! - The shipped scheme must lower every probe's noise and the force's, and
 //!   halve the probes' on average. Measured (2 threads): before 0.64 / 1.05
@@ -34,14 +36,18 @@ use std::path::Path;
 use mps_lab::case::CaseFile;
 use mps_lab::run::Run;
 use mps_lab::signal::noise_figure;
-use mps_lab::validation::{FineFigures, wagner_cp_theory};
+use mps_lab::validation::{FineFigures, WAGNER_ROOT_AT_C, wagner_cp_theory, wagner_probe_reading};
 
 /// Probe noise and smoothed peaks over `q`, and the force's noise (N/m),
-/// of the 5 mm entry.
+/// of the 5 mm entry; and the same two for Wagner's composite pressure read
+/// by the same probes at the run's own sample times
+/// (`validation::wagner_probe_reading`): what an exact answer reads as.
 struct Figures {
     noise: Vec<f64>,
     smoothed_peaks: Vec<f64>,
     force_noise: f64,
+    wagner_noise: Vec<f64>,
+    wagner_peaks: Vec<f64>,
 }
 
 /// `label` names the run in the output; `set` is applied over the case.
@@ -51,6 +57,12 @@ fn run(label: &str, set: &[&str]) -> Figures {
     overrides.extend(set.iter().map(|s| s.to_string()));
     let case = CaseFile::load(&path, &overrides).expect("the case file is valid");
     let rho = case.fluid.density;
+    let deadrise = case
+        .wedge
+        .as_ref()
+        .expect("the case has a wedge")
+        .deadrise_deg
+        .to_radians();
     let window = case.output.noise_window;
     let mut run = Run::new(case, "wedge30_constant_velocity.toml").expect("the scene builds");
     let body = run.sim().body().expect("the case has a wedge").clone();
@@ -72,16 +84,51 @@ fn run(label: &str, set: &[&str]) -> Figures {
     let times: Vec<f64> = h.rows.iter().map(|r| r[0]).collect();
     let forces: Vec<f64> = h.rows.iter().map(|r| r[fy]).collect();
     let force = noise_figure(&times, &forces, window).noise;
+    let radius = run.sim().constants().number_density.radius;
+    let wagner: Vec<_> = case_probe_distances(&run)
+        .iter()
+        .map(|&distance| {
+            let values: Vec<f64> = times
+                .iter()
+                .map(|&t| {
+                    wagner_probe_reading(
+                        deadrise,
+                        speed,
+                        rho,
+                        run.sim().l0(),
+                        radius,
+                        distance,
+                        t - contact,
+                        WAGNER_ROOT_AT_C,
+                    )
+                })
+                .collect();
+            noise_figure(&times, &values, window)
+        })
+        .collect();
     let out = Figures {
         noise: probes.iter().map(|(_, f)| f.noise / q).collect(),
         smoothed_peaks: probes.iter().map(|(_, f)| f.smoothed_max / q).collect(),
         force_noise: force,
+        wagner_noise: wagner.iter().map(|f| f.noise / q).collect(),
+        wagner_peaks: wagner.iter().map(|f| f.smoothed_max / q).collect(),
     };
     println!(
-        "{label}: probe noise {:.2?} q, smoothed peaks {:.2?} q, force noise {:.1} N/m",
-        out.noise, out.smoothed_peaks, out.force_noise
+        "{label}: probe noise {:.2?} q, smoothed peaks {:.2?} q, force noise {:.1} N/m; \
+         Wagner read alike: noise {:.2?} q, smoothed peaks {:.2?} q",
+        out.noise, out.smoothed_peaks, out.force_noise, out.wagner_noise, out.wagner_peaks
     );
     out
+}
+
+/// The face probes' distances along the face, m (P1..P5).
+fn case_probe_distances(run: &Run) -> Vec<f64> {
+    run.case()
+        .wedge
+        .as_ref()
+        .expect("the case has a wedge")
+        .probe_distances
+        .clone()
 }
 
 /// The scheme the case shipped with before the soft condition.
