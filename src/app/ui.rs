@@ -847,7 +847,8 @@ fn plots_section(ui: &mut egui::Ui, run: &RunHandle) {
                 if !wagner.is_empty() {
                     ui.label(
                         "dashed: Wagner's composite solution (1932), read as the probe reads, \
-                         to the chine",
+                         to the chine; on the force, Wagner's (orange) and the modified \
+                         Logvinovich model's (green)",
                     );
                 }
                 let buckets = plot_runs(ui.available_width());
@@ -878,9 +879,18 @@ fn plots_section(ui: &mut egui::Ui, run: &RunHandle) {
                     if let Some(c) = h.column(prefix) {
                         ui.label(title);
                         let buckets = plot_runs(ui.available_width());
+                        let theory = run.force_theory();
                         Plot::new(prefix).height(100.0).show(ui, |plot| {
                             if prefix == "wedge_fy" {
                                 raw_and_smoothed(plot, run, c, prefix, 0, (window, buckets));
+                                for (k, (name, points)) in theory.iter().enumerate() {
+                                    plot.line(
+                                        Line::new(*name, PlotPoints::from(points.clone()))
+                                            .color(probe_colour(k + 1))
+                                            .style(LineStyle::dashed_loose())
+                                            .width(1.5),
+                                    );
+                                }
                             } else {
                                 let points = series(run, c, buckets);
                                 plot.line(Line::new(prefix, PlotPoints::from(points)));

@@ -141,6 +141,10 @@ pub struct RunInfo {
     /// Wagner's pressure at each face probe, `(history column, [t, Pa])`,
     /// for a wedge entering at constant speed; empty otherwise.
     pub wagner: Vec<(usize, Vec<[f64; 2]>)>,
+    /// The vertical force of Wagner's theory and of the modified
+    /// Logvinovich model, `(name, [t, N/m])` from contact to the chine, for
+    /// the same entries; empty otherwise.
+    pub force_theory: Vec<(&'static str, Vec<[f64; 2]>)>,
 }
 
 impl RunInfo {
@@ -151,8 +155,44 @@ impl RunInfo {
             water_level: run.water_level(),
             history: run.history().clone(),
             wagner: wagner_curves(run),
+            force_theory: force_theory(run),
         }
     }
+}
+
+/// Wagner's `F = (π³/4) cot²β ρ V³ t` and the modified Logvinovich model's
+/// force ([`validation::logvinovich_force_theory`]) from contact until the
+/// wetted half-width reaches the chine or the case ends, for a wedge
+/// entering at constant speed (two points each: both grow linearly).
+fn force_theory(run: &Run) -> Vec<(&'static str, Vec<[f64; 2]>)> {
+    let Some((deadrise, speed, contact, span)) = theory_span(run) else {
+        return Vec::new();
+    };
+    let scale = run.case().fluid.density * speed.powi(3);
+    [
+        ("Wagner", validation::wagner_force_theory(deadrise)),
+        ("MLM", validation::logvinovich_force_theory(deadrise)),
+    ]
+    .into_iter()
+    .map(|(name, coefficient)| {
+        (
+            name,
+            vec![[contact, 0.0], [contact + span, coefficient * scale * span]],
+        )
+    })
+    .collect()
+}
+
+/// A constant-speed entry's `(deadrise rad, speed m/s, contact s, span s)`:
+/// how long after contact the theories hold, until the wetted half-width
+/// reaches the chine or the case ends.
+fn theory_span(run: &Run) -> Option<(f64, f64, f64, f64)> {
+    let case = run.case();
+    let (deadrise, speed, contact) = validation::wedge_entry(case).ok()?;
+    let wedge = case.wedge.as_ref()?;
+    let chine = 0.5 * wedge.breadth / validation::wagner_width_slope(speed, deadrise);
+    let span = chine.min(case.case.end_time - contact);
+    (span > 0.0).then_some((deadrise, speed, contact, span))
 }
 
 /// Points of Wagner's composite pressure at each face probe, read as the
@@ -162,19 +202,16 @@ impl RunInfo {
 /// (Wagner's solution assumes it). Computed once per run, off the frame.
 fn wagner_curves(run: &Run) -> Vec<(usize, Vec<[f64; 2]>)> {
     const POINTS: usize = 400;
-    let case = run.case();
-    let (Ok((deadrise, speed, contact)), Some(wedge)) =
-        (validation::wedge_entry(case), case.wedge.as_ref())
-    else {
+    let Some((deadrise, speed, contact, span)) = theory_span(run) else {
         return Vec::new();
     };
+    let case = run.case();
+    let wedge = case
+        .wedge
+        .as_ref()
+        .expect("a constant-speed entry has a wedge");
     let sim = run.sim();
     let (l0, radius) = (sim.l0(), sim.constants().number_density.radius);
-    let chine = 0.5 * wedge.breadth / validation::wagner_width_slope(speed, deadrise);
-    let span = chine.min(case.case.end_time - contact);
-    if span <= 0.0 {
-        return Vec::new();
-    }
     let history = run.history();
     wedge
         .probe_distances
@@ -388,6 +425,10 @@ impl RunHandle {
     /// ([`RunInfo::wagner`]).
     pub fn wagner(&self) -> &[(usize, Vec<[f64; 2]>)] {
         &self.info.wagner
+    }
+    /// The theories' force for a constant-speed entry ([`RunInfo::force_theory`]).
+    pub fn force_theory(&self) -> &[(&'static str, Vec<[f64; 2]>)] {
+        &self.info.force_theory
     }
     /// Probe rows up to the latest frame.
     pub fn history(&self) -> &ProbeHistory {
@@ -714,5 +755,28 @@ mod tests {
         .expect("valid");
         let run = Run::new(free_fall, "wedge45").expect("builds");
         assert!(wagner_curves(&run).is_empty());
+        assert!(force_theory(&run).is_empty());
+    }
+
+    /// The force lines of the constant-speed entry: Wagner's 23.26 and the
+    /// MLM's 15.09 ρV³t at 30°, from contact to the chine.
+    #[test]
+    fn force_theory_lines_for_the_30_degree_entry() {
+        let case = crate::case::CaseFile::parse(
+            include_str!("../../cases/wedge30_constant_velocity.toml"),
+            "wedge30",
+            &["solver.l0=0.01".into()],
+        )
+        .expect("valid");
+        let run = Run::new(case, "wedge30").expect("builds");
+        let lines = force_theory(&run);
+        let names: Vec<_> = lines.iter().map(|(n, _)| *n).collect();
+        assert_eq!(names, ["Wagner", "MLM"]);
+        for ((_, points), coefficient) in lines.iter().zip([23.26, 15.09]) {
+            let [start, end] = [points[0], points[1]];
+            assert_eq!(start, [0.005, 0.0]);
+            let slope = end[1] / (end[0] - start[0]) / 1000.0;
+            assert!((slope / coefficient - 1.0).abs() < 1e-3, "{slope}");
+        }
     }
 }
