@@ -160,6 +160,9 @@ impl RunInfo {
     }
 }
 
+/// The largest deadrise the panel draws the theories for, degrees.
+const MAX_THEORY_DEADRISE_DEG: f64 = 45.0;
+
 /// Wagner's `F = (π³/4) cot²β ρ V³ t` and the modified Logvinovich model's
 /// force ([`validation::logvinovich_force_theory`]) from contact until the
 /// wetted half-width reaches the chine or the case ends, for a wedge
@@ -185,10 +188,15 @@ fn force_theory(run: &Run) -> Vec<(&'static str, Vec<[f64; 2]>)> {
 
 /// A constant-speed entry's `(deadrise rad, speed m/s, contact s, span s)`:
 /// how long after contact the theories hold, until the wetted half-width
-/// reaches the chine or the case ends.
+/// reaches the chine or the case ends. None above 45° of deadrise: Wagner's
+/// is a small-deadrise theory, indicative at 45° (its jet, `tan²β/2π` of
+/// the wetted half-width, is 0.16 of it there and as wide as it at 68°).
 fn theory_span(run: &Run) -> Option<(f64, f64, f64, f64)> {
     let case = run.case();
     let (deadrise, speed, contact) = validation::wedge_entry(case).ok()?;
+    if deadrise > MAX_THEORY_DEADRISE_DEG.to_radians() + 1e-12 {
+        return None;
+    }
     let wedge = case.wedge.as_ref()?;
     let chine = 0.5 * wedge.breadth / validation::wagner_width_slope(speed, deadrise);
     let span = chine.min(case.case.end_time - contact);
@@ -756,6 +764,15 @@ mod tests {
         let run = Run::new(free_fall, "wedge45").expect("builds");
         assert!(wagner_curves(&run).is_empty());
         assert!(force_theory(&run).is_empty());
+        // Nor a constant-speed entry steeper than 45°.
+        let steep = crate::case::CaseFile::parse(
+            include_str!("../../cases/wedge30_constant_velocity.toml"),
+            "wedge30",
+            &["solver.l0=0.01".into(), "wedge.deadrise_deg=60.0".into()],
+        )
+        .expect("valid");
+        let run = Run::new(steep, "wedge60").expect("builds");
+        assert!(wagner_curves(&run).is_empty() && force_theory(&run).is_empty());
     }
 
     /// The force lines of the constant-speed entry: Wagner's 23.26 and the
