@@ -299,7 +299,9 @@ pub fn wagner_composite_pressure(
 /// [`wagner_composite_pressure`], Pa, `t` s after contact: the probe's
 /// `(1 - r/radius)²`-weighted mean ([`crate::mps::probes::probe_weight`])
 /// over points `l0` apart along the face, where the body's surface
-/// particles lie.
+/// particles lie. (Their exact layout, `l0` apart from the keel and half a
+/// spacing inside the face, reads within 1 % of this at the 30° case's
+/// probes, and its noise figure within 0.01 q.)
 #[allow(clippy::too_many_arguments)]
 pub fn wagner_probe_reading(
     deadrise: f64,
