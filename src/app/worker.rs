@@ -725,18 +725,21 @@ mod tests {
         assert_eq!((frame.serial, frame.generation), (7, 1));
     }
 
+    /// A run of a shipped case with `sets` applied.
+    fn run_of(text: &str, name: &str, sets: &[&str]) -> Run {
+        let sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
+        let case = crate::case::CaseFile::parse(text, name, &sets).expect("valid");
+        Run::new(case, name).expect("builds")
+    }
+
+    const WEDGE30: &str = include_str!("../../cases/wedge30_constant_velocity.toml");
+
     /// The constant-speed entry gets Wagner's curve at each face probe,
     /// peaking near `Cp_max ½ρV²` once the root has passed it and cut at
-    /// the chine; a free fall gets none.
+    /// the chine; a free fall and an entry steeper than 45° get none.
     #[test]
     fn wagners_curves_for_a_constant_speed_entry_only() {
-        let case = crate::case::CaseFile::parse(
-            include_str!("../../cases/wedge30_constant_velocity.toml"),
-            "wedge30",
-            &["solver.l0=0.01".into()],
-        )
-        .expect("valid");
-        let run = Run::new(case, "wedge30").expect("builds");
+        let run = run_of(WEDGE30, "wedge30", &["solver.l0=0.01"]);
         let curves = wagner_curves(&run);
         assert_eq!(curves.len(), 5, "P1..P5");
         let q = 0.5 * 1000.0;
@@ -755,37 +758,25 @@ mod tests {
             assert!((first[0] - 0.005).abs() < 1e-12 && first[1] == 0.0);
             assert!((last[0] - (0.005 + chine)).abs() < 1e-9);
         }
-        let free_fall = crate::case::CaseFile::parse(
+        let free_fall = run_of(
             include_str!("../../cases/wedge45_drop.toml"),
             "wedge45",
-            &["solver.l0=0.02".into()],
-        )
-        .expect("valid");
-        let run = Run::new(free_fall, "wedge45").expect("builds");
-        assert!(wagner_curves(&run).is_empty());
-        assert!(force_theory(&run).is_empty());
-        // Nor a constant-speed entry steeper than 45°.
-        let steep = crate::case::CaseFile::parse(
-            include_str!("../../cases/wedge30_constant_velocity.toml"),
-            "wedge30",
-            &["solver.l0=0.01".into(), "wedge.deadrise_deg=60.0".into()],
-        )
-        .expect("valid");
-        let run = Run::new(steep, "wedge60").expect("builds");
-        assert!(wagner_curves(&run).is_empty() && force_theory(&run).is_empty());
+            &["solver.l0=0.02"],
+        );
+        assert!(wagner_curves(&free_fall).is_empty() && force_theory(&free_fall).is_empty());
+        let steep = run_of(
+            WEDGE30,
+            "wedge60",
+            &["solver.l0=0.01", "wedge.deadrise_deg=60.0"],
+        );
+        assert!(wagner_curves(&steep).is_empty() && force_theory(&steep).is_empty());
     }
 
     /// The force lines of the constant-speed entry: Wagner's 23.26 and the
     /// MLM's 15.09 ρV³t at 30°, from contact to the chine.
     #[test]
     fn force_theory_lines_for_the_30_degree_entry() {
-        let case = crate::case::CaseFile::parse(
-            include_str!("../../cases/wedge30_constant_velocity.toml"),
-            "wedge30",
-            &["solver.l0=0.01".into()],
-        )
-        .expect("valid");
-        let run = Run::new(case, "wedge30").expect("builds");
+        let run = run_of(WEDGE30, "wedge30", &["solver.l0=0.01"]);
         let lines = force_theory(&run);
         let names: Vec<_> = lines.iter().map(|(n, _)| *n).collect();
         assert_eq!(names, ["Wagner", "MLM"]);
