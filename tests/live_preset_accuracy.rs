@@ -31,6 +31,11 @@ const WINDOW: f64 = 8e-3;
 /// the ignored test below (2026-12-18).
 const FINE: [f64; 5] = [5.73, 5.09, 4.49, 4.05, 3.83];
 
+/// The Fine preset's impact speed (m/s) and mean force after impact (N/m),
+/// the same three starts.
+const FINE_SPEED: f64 = 0.9905;
+const FINE_FORCE: f64 = 454.0;
+
 /// Each probe's largest 8 ms moving mean over `½ρV²`, the impact speed and
 /// the mean force from impact to the end (N/m), of one run of `preset`
 /// with the keel `up` m higher and `right` m right of the case's start.
@@ -102,8 +107,8 @@ fn live_peaks_lie_within_15_percent_of_fine_on_means_over_25_starts() {
     }
     // Fine's impact speed and mean force after impact (three starts).
     for (name, live, fine) in [
-        ("impact speed", speed, 0.9905),
-        ("mean force", force, 454.0),
+        ("impact speed", speed, FINE_SPEED),
+        ("mean force", force, FINE_FORCE),
     ] {
         if (live / fine - 1.0).abs() > 0.15 {
             failures.push(format!("{name}: {live:.3} against Fine's {fine}"));
@@ -126,6 +131,12 @@ fn the_stored_fine_figures_hold() {
             k + 1
         );
     }
-    assert!((speed / 0.9905 - 1.0).abs() < 0.001, "impact speed {speed}");
-    assert!((force / 454.0 - 1.0).abs() < 0.01, "mean force {force}");
+    assert!(
+        (speed / FINE_SPEED - 1.0).abs() < 0.001,
+        "impact speed {speed}"
+    );
+    assert!(
+        (force / FINE_FORCE - 1.0).abs() < 0.01,
+        "mean force {force}"
+    );
 }

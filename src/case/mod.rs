@@ -47,11 +47,12 @@ impl Preset {
         ]
         .into_iter()
         .chain(self.surface_condition.map(|c| {
-            let name = match c {
-                crate::mps::SurfaceCondition::Dirichlet => "dirichlet",
-                crate::mps::SurfaceCondition::Soft => "soft",
-            };
-            format!("solver.surface_condition={name}")
+            // The name the case file uses (the enum's serde name).
+            let name = serde_json::to_value(c).expect("a unit variant serializes");
+            format!(
+                "solver.surface_condition={}",
+                name.as_str().expect("a unit variant is a string")
+            )
         }))
         .collect()
     }
