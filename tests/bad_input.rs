@@ -199,6 +199,11 @@ fn unknown_pressure_scheme_names_the_key_and_the_choices() {
         e.contains("solver.surface_condition") && e.contains("soft"),
         "{e}"
     );
+    let e = error_of(BASE, &["solver.body_face=polygon"]);
+    assert!(
+        e.contains("solver.body_face") && e.contains("segments"),
+        "{e}"
+    );
     let e = error_of(BASE, &["solver.mixed_source_weight=1.5"]);
     assert!(
         e.contains("solver.mixed_source_weight") && e.contains("≤ 1"),

@@ -16,7 +16,7 @@ const SHIPPED: [&str; 4] = [
 
 /// Keys the overrides aim at: every `[solver]`, `[wedge]` and tank key and
 /// some that do not exist.
-const KEYS: [&str; 25] = [
+const KEYS: [&str; 26] = [
     "solver.l0",
     "solver.courant",
     "solver.max_dt",
@@ -26,6 +26,7 @@ const KEYS: [&str; 25] = [
     "solver.laplacian",
     "solver.surface_detection",
     "solver.surface_condition",
+    "solver.body_face",
     "solver.mixed_source_weight",
     "solver.sound_speed",
     "solver.ppe_tolerance",

@@ -1,5 +1,6 @@
 //! A bounded random-case solver fuzz: random wedges, drops, masses, time
-//! steps and pressure schemes (free-surface conditions included) at a coarse l0, 150 steps each (drops of up
+//! steps and pressure schemes (free-surface conditions and the body's face
+//! included) at a coarse l0, 150 steps each (drops of up
 //! to 0.1 m, reaching the water at up to 6.3 m/s, so that each gets to
 //! the impact). Never a
 //! panic, never a hang: each case either steps, or stops with an error
@@ -19,6 +20,7 @@ fn overrides() -> impl Strategy<Value = Vec<String>> {
             prop_oneof![Just("standard"), Just("higher_order")],
             prop_oneof![Just("number_density"), Just("neighbour_distribution")],
             prop_oneof![Just("dirichlet"), Just("soft")],
+            prop_oneof![Just("particles"), Just("segments")],
         ),
         (
             any::<bool>(),
@@ -30,7 +32,7 @@ fn overrides() -> impl Strategy<Value = Vec<String>> {
             |(
                 (deadrise, height, mass, speed),
                 (l0, courant),
-                (source, laplacian, surface, condition),
+                (source, laplacian, surface, condition, face),
                 (ds, c, retries),
             )| {
                 vec![
@@ -48,6 +50,7 @@ fn overrides() -> impl Strategy<Value = Vec<String>> {
                     format!("solver.laplacian=\"{laplacian}\""),
                     format!("solver.surface_detection=\"{surface}\""),
                     format!("solver.surface_condition=\"{condition}\""),
+                    format!("solver.body_face=\"{face}\""),
                     format!("solver.dynamic_stabilization={ds}"),
                     format!("solver.sound_speed={c}"),
                     format!("solver.max_retries={retries}"),

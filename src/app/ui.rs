@@ -23,7 +23,7 @@ use super::worker::RunHandle;
 use super::{DropRequest, SceneRebuilt, SimClock, SimCommand, SimRun, SimStatus};
 use crate::case::{CaseFile, InitialPressure, MotionType};
 use crate::mps::{
-    LaplacianModel, LiveSettings, PressureSource, SurfaceCondition, SurfaceDetection,
+    BodyFace, LaplacianModel, LiveSettings, PressureSource, SurfaceCondition, SurfaceDetection,
 };
 use crate::run::Run;
 use crate::signal::{effective_width, min_max_points, moving_mean};
@@ -69,6 +69,8 @@ pub struct PanelState {
     pub surface_detection: SurfaceDetection,
     /// Free-surface particles' condition (applies on reset).
     pub surface_condition: SurfaceCondition,
+    /// How the water sees the body's surface particles (applies on reset).
+    pub body_face: BodyFace,
     /// Artificial sound speed, m/s (applies on reset).
     pub sound_speed: f64,
     /// The water's pressure at the start (applies on reset).
@@ -112,6 +114,7 @@ impl PanelState {
             laplacian: LaplacianModel::default(),
             surface_detection: SurfaceDetection::default(),
             surface_condition: SurfaceCondition::default(),
+            body_face: BodyFace::default(),
             sound_speed: 0.0,
             initial_pressure: InitialPressure::Zero,
             vtk_enabled: false,
@@ -149,6 +152,7 @@ impl PanelState {
         self.laplacian = case.solver.laplacian;
         self.surface_detection = case.solver.surface_detection;
         self.surface_condition = case.solver.surface_condition;
+        self.body_face = case.solver.body_face;
         self.sound_speed = case.solver.sound_speed;
         self.initial_pressure = case.fluid.initial_pressure;
     }
@@ -608,6 +612,23 @@ fn solver_section(ui: &mut egui::Ui, p: &mut PanelParams, state: &mut PanelState
                     ),
                 ],
             );
+            reset_choice(
+                ui,
+                "Body face",
+                &mut state.body_face,
+                &[
+                    (
+                        BodyFace::Particles,
+                        "each body particle a point (the paper): water sliding \
+                         along the face feels a bump per l0",
+                    ),
+                    (
+                        BodyFace::Segments,
+                        "each surface particle a segment of its face: a straight \
+                         face reads smooth, probe noise lower (docs/pressure.md)",
+                    ),
+                ],
+            );
             ui.add(
                 egui::Slider::new(&mut state.sound_speed, 5.0..=2000.0)
                     .logarithmic(true)
@@ -645,6 +666,7 @@ fn solver_section(ui: &mut egui::Ui, p: &mut PanelParams, state: &mut PanelState
                 case.solver.laplacian = state.laplacian;
                 case.solver.surface_detection = state.surface_detection;
                 case.solver.surface_condition = state.surface_condition;
+                case.solver.body_face = state.body_face;
                 case.solver.sound_speed = state.sound_speed;
                 case.fluid.initial_pressure = state.initial_pressure;
                 // The condition chosen here is the case's own from now on.

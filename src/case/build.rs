@@ -336,7 +336,10 @@ fn depth_inside_wedge(wedge: &Wedge, p: DVec2) -> f64 {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::mps::{CellGrid, KernelConstants, NeighbourList, operators::number_density};
+    use crate::mps::{
+        CellGrid, KernelConstants, NeighbourList,
+        operators::{Segments, number_density},
+    };
 
     /// Every fluid particle away from the free surface, the ones next to the
     /// walls and in the corners included, has the full lattice number density
@@ -357,7 +360,7 @@ mod tests {
         let mut list = NeighbourList::default();
         grid.neighbour_list(positions, radius, &mut list);
         let mut n = vec![0.0; positions.len()];
-        number_density(positions, &list, radius, |_| true, &mut n);
+        number_density(positions, &list, radius, Segments::NONE, |_| true, &mut n);
         let depth = case.fluid_blocks[0].y_max;
         let mut checked = 0;
         for (i, kind) in setup.particles.kind.iter().enumerate() {
@@ -381,7 +384,7 @@ mod tests {
         grid.rebuild(positions);
         grid.neighbour_list(positions, radius, &mut list);
         let mut n = vec![0.0; positions.len()];
-        number_density(positions, &list, radius, |_| true, &mut n);
+        number_density(positions, &list, radius, Segments::NONE, |_| true, &mut n);
         let holes = thin
             .setup
             .particles
@@ -423,7 +426,7 @@ mod tests {
         let mut list = NeighbourList::default();
         grid.neighbour_list(positions, constants.max_radius(), &mut list);
         let mut n = vec![0.0; positions.len()];
-        number_density(positions, &list, radius, |_| true, &mut n);
+        number_density(positions, &list, radius, Segments::NONE, |_| true, &mut n);
         let n0 = constants.number_density.n0;
         let mut checked = 0;
         for i in 0..p.len() {

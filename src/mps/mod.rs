@@ -22,7 +22,7 @@ pub use kernel::{KernelConstants, LatticeConstants, weight};
 pub use neighbours::{Aabb, CellGrid, NeighbourList};
 pub use particles::{ParticleKind, Particles, PressureCondition};
 pub use settings::{
-    LaplacianModel, PressureSource, SolverSettings, SurfaceCondition, SurfaceDetection,
+    BodyFace, LaplacianModel, PressureSource, SolverSettings, SurfaceCondition, SurfaceDetection,
 };
 pub use simulation::{
     FluidProperties, LiveSettings, PhaseTimes, SimError, Simulation, SimulationSetup,

@@ -152,8 +152,19 @@ impl CellGrid {
     /// in no pattern the branch predictor learns, and a branch per candidate
     /// cost about 40 % of the neighbour search there. On a still lattice the
     /// pattern repeats and both forms run alike (docs/benchmarks.md).
+    ///
+    /// With `extra`, a pair `(i, j)` counts within `radius + max(extra_i,
+    /// extra_j)` instead (body segments reach half their length further
+    /// than their particle, [`super::operators::Segments`]).
     #[inline]
-    fn push_near(&self, positions: &[DVec2], i: usize, radius: f64, out: &mut Vec<u32>) {
+    fn push_near(
+        &self,
+        positions: &[DVec2],
+        i: usize,
+        radius: f64,
+        extra: Option<&[f64]>,
+        out: &mut Vec<u32>,
+    ) {
         let p = positions[i];
         let r2 = radius * radius;
         let (line, along, per_line, lines) = self.cell_coords(p);
@@ -166,10 +177,23 @@ impl CellGrid {
             let mut len = out.len();
             out.resize(len + candidates.len(), 0);
             let slots = &mut out[..];
-            for &j in candidates {
-                slots[len] = j;
-                let near = (positions[j as usize] - p).length_squared() < r2;
-                len += usize::from(near & (j as usize != i));
+            match extra {
+                None => {
+                    for &j in candidates {
+                        slots[len] = j;
+                        let near = (positions[j as usize] - p).length_squared() < r2;
+                        len += usize::from(near & (j as usize != i));
+                    }
+                }
+                Some(extra) => {
+                    let own = extra[i];
+                    for &j in candidates {
+                        slots[len] = j;
+                        let reach = radius + own.max(extra[j as usize]);
+                        let near = (positions[j as usize] - p).length_squared() < reach * reach;
+                        len += usize::from(near & (j as usize != i));
+                    }
+                }
             }
             out.truncate(len);
         }
@@ -178,19 +202,26 @@ impl CellGrid {
     /// Builds the CSR neighbour list of every particle within `radius` (m,
     /// not above the cell size), in parallel, each row in cell order.
     pub fn neighbour_list(&self, positions: &[DVec2], radius: f64, list: &mut NeighbourList) {
-        self.neighbour_list_of(positions, radius, |_| true, list);
+        self.neighbour_list_of(positions, radius, None, |_| true, list);
     }
 
     /// As [`Self::neighbour_list`], but rows of particles where `wanted(i)` is
-    /// false are left empty (they still appear as others' neighbours).
+    /// false are left empty (they still appear as others' neighbours), and
+    /// with `extra` each particle reaches that much further (m; a pair
+    /// counts within `radius + max(extra_i, extra_j)`, which must not
+    /// exceed the cell size).
     pub fn neighbour_list_of(
         &self,
         positions: &[DVec2],
         radius: f64,
+        extra: Option<&[f64]>,
         wanted: impl Fn(usize) -> bool + Sync,
         list: &mut NeighbourList,
     ) {
-        debug_assert!(radius <= self.cell_size * (1.0 + 1e-12));
+        debug_assert!(
+            radius + extra.map_or(0.0, |e| e.iter().cloned().fold(0.0, f64::max))
+                <= self.cell_size * (1.0 + 1e-12)
+        );
         // One distance pass: each chunk of rows fills its own buffer, and the
         // buffers are joined in order (the result is independent of the
         // thread count).
@@ -205,7 +236,7 @@ impl CellGrid {
                 for i in rows {
                     let before = indices.len();
                     if wanted(i) {
-                        self.push_near(positions, i, radius, &mut indices);
+                        self.push_near(positions, i, radius, extra, &mut indices);
                     }
                     counts.push(indices.len() - before);
                 }

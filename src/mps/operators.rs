@@ -13,12 +13,167 @@ use super::neighbours::NeighbourList;
 /// Space dimension.
 pub const DIMENSION: f64 = 2.0;
 
+/// Body surface particles seen as segments of their face
+/// ([`BodyFace::Segments`](super::BodyFace::Segments)): each carries the
+/// vector `l0 t` along the face it stands for (`t` the unit tangent; zero
+/// for every other particle), and a pair of one body surface particle and
+/// one particle not of the body interacts as the mean of the point pair's
+/// interaction over that segment, centred on the body particle. A fluid
+/// particle sliding along a straight row of such particles sees a smooth
+/// line of uniform density instead of the row's bumps, whose period `l0`
+/// and amplitude (about 1 % of `n0` in the number density at one spacing
+/// from the face, for `r_e = 2.1 l0`) turn a steady slide into a pressure
+/// noise of period `l0/u_t`.
+///
+/// The mean is 4-point Gauss–Legendre over the part of the segment within
+/// the operator's radius ([`pair_mean`]). A segment pair
+/// counts while any of its segment is within the operator's radius (its
+/// centre within `r_e + l0/2`, [`Segments::reach`]); the parts beyond
+/// add 0. Cut at the centre's distance instead, a segment pair would drop
+/// out while half of it still weighs, and the number density beside a
+/// face of segments would jump by about 1 % of `n0` at every such step,
+/// more than the points' bumps.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct Segments<'a> {
+    along: &'a [DVec2],
+    body: &'a [bool],
+}
+
+impl<'a> Segments<'a> {
+    /// Every particle a point.
+    pub const NONE: Segments<'static> = Segments {
+        along: &[],
+        body: &[],
+    };
+
+    /// `along[i]`: `l0 t` of a body surface particle, zero for the others;
+    /// `body[i]`: whether particle `i` belongs to the body (pairs within
+    /// the body are rigid and stay points). Empty slices: every particle a
+    /// point.
+    pub fn new(along: &'a [DVec2], body: &'a [bool]) -> Self {
+        Self { along, body }
+    }
+
+    /// Whether the pair `(i, j)`, `r2` apart squared, counts for an
+    /// operator of `radius`, and as what: a point pair within `radius`, a
+    /// segment pair (see [`Self::between`]) while its segment reaches
+    /// within it.
+    #[inline]
+    pub fn reach(&self, i: usize, j: usize, r2: f64, radius: f64) -> Reach {
+        match self.between(i, j) {
+            None if r2 < radius * radius => Reach::Point,
+            None => Reach::Beyond,
+            Some(a) => {
+                let far = radius + 0.5 * a.length();
+                if r2 < far * far {
+                    Reach::Segment(a)
+                } else {
+                    Reach::Beyond
+                }
+            }
+        }
+    }
+
+    /// The segment of the pair `(i, j)`, as seen along `r_ij = r_j - r_i`:
+    /// `Some(l0 t_j)` when `j` is a body surface particle and `i` is not of
+    /// the body, `Some(-l0 t_i)` the other way round, `None` for a point pair.
+    #[inline]
+    pub fn between(&self, i: usize, j: usize) -> Option<DVec2> {
+        if self.along.is_empty() || self.body[i] == self.body[j] {
+            return None;
+        }
+        let (a, b) = (self.along[i], self.along[j]);
+        if b != DVec2::ZERO {
+            Some(b)
+        } else if a != DVec2::ZERO {
+            Some(-a)
+        } else {
+            None
+        }
+    }
+}
+
+/// How a pair counts for an operator ([`Segments::reach`]).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Reach {
+    /// Out of the operator's reach.
+    Beyond,
+    /// A point pair within its radius.
+    Point,
+    /// A segment pair (the segment `a`) reaching within its radius.
+    Segment(DVec2),
+}
+
+impl Reach {
+    /// The segment, for [`pair_mean`]; `None` for a point pair.
+    #[inline]
+    pub fn segment(self) -> Option<DVec2> {
+        match self {
+            Reach::Segment(a) => Some(a),
+            _ => None,
+        }
+    }
+}
+
+/// 4-point Gauss–Legendre on `[-1/2, 1/2]`: the nodes `±s` and their
+/// weight (the four weights sum to 1).
+const SEGMENT_NODES: [(f64, f64); 2] = [
+    (0.169_990_521_792_428_1, 0.326_072_577_431_273_1),
+    (0.430_568_155_797_026_3, 0.173_927_422_568_726_9),
+];
+
+/// `f(r_ij)` for a point pair, or for a pair with segment `a`
+/// ([`Segments::between`]) its mean over `r_ij + s a`, `s ∈ [-1/2, 1/2]`,
+/// where `f` is 0 beyond `radius`: the quadrature runs over the part of the
+/// segment within `radius` only, where `f` is smooth (over the whole
+/// segment, the kink at the radius left a tangential swing of 0.14 % of
+/// `n0` in the number density beside a face, against the points' 0.48 %).
+/// The same pair seen from its other particle (`-r_ij`, `-a`) gives the
+/// same nodes to the bit, so a function of `|r|` is symmetric exactly.
+#[inline]
+pub fn pair_mean<const N: usize>(
+    r_ij: DVec2,
+    segment: Option<DVec2>,
+    radius: f64,
+    f: impl Fn(DVec2) -> [f64; N],
+) -> [f64; N] {
+    let Some(a) = segment else {
+        return f(r_ij);
+    };
+    // |r + s a|² < radius²  ⇔  aa s² + 2 ra s + (rr - radius²) < 0.
+    let (aa, ra) = (a.length_squared(), r_ij.dot(a));
+    let disc = ra * ra - aa * (r_ij.length_squared() - radius * radius);
+    let mut sum = [0.0; N];
+    if disc <= 0.0 {
+        return sum;
+    }
+    let root = disc.sqrt();
+    let low = ((-ra - root) / aa).max(-0.5);
+    let high = ((-ra + root) / aa).min(0.5);
+    if high <= low {
+        return sum;
+    }
+    let (mid, span) = (0.5 * (low + high), high - low);
+    for (s, w) in SEGMENT_NODES {
+        let (below, above) = (
+            f(r_ij + a * (mid - span * s)),
+            f(r_ij + a * (mid + span * s)),
+        );
+        for ((acc, b), c) in sum.iter_mut().zip(below).zip(above) {
+            *acc += span * w * (b + c);
+        }
+    }
+    sum
+}
+
 /// Particle number density `n_i = Σ_{j≠i} w(|r_j - r_i|)` (Eq. 9 evaluated at
 /// the current positions) for the particles where `wanted(i)`; others get 0.
+/// Pairs with a body segment take its mean ([`Segments`]).
 pub fn number_density(
     positions: &[DVec2],
     neighbours: &NeighbourList,
     radius: f64,
+    segments: Segments,
     wanted: impl Fn(usize) -> bool + Sync,
     out: &mut [f64],
 ) {
@@ -27,16 +182,18 @@ pub fn number_density(
             // The list may be built at a larger radius: the square test
             // skips the square root of the neighbours beyond this one.
             let p = positions[i];
-            let radius2 = radius * radius;
             neighbours
                 .of(i)
                 .iter()
                 .map(|&j| {
-                    let r2 = (positions[j as usize] - p).length_squared();
-                    if r2 < radius2 {
-                        weight(r2.sqrt(), radius)
-                    } else {
-                        0.0
+                    let r = positions[j as usize] - p;
+                    let r2 = r.length_squared();
+                    match segments.reach(i, j as usize, r2, radius) {
+                        Reach::Beyond => 0.0,
+                        Reach::Point => weight(r2.sqrt(), radius),
+                        Reach::Segment(a) => {
+                            pair_mean(r, Some(a), radius, |r| [weight(r.length(), radius)])[0]
+                        }
                     }
                 })
                 .sum()
@@ -80,6 +237,7 @@ pub fn gradient_with_reference(
         values,
         neighbours,
         constants,
+        Segments::NONE,
         counts,
         f64::INFINITY,
     )
@@ -95,8 +253,9 @@ pub fn gradient_with_reference(
 /// neighbourhood. Where the neighbourhood is truncated (near a free surface)
 /// `C_i` amplifies the stabilising repulsion, so it is used only where
 /// `det(C_i⁻¹) ≥ min_fill · det` of the lattice's (`1/d²`); elsewhere the
-/// result is the plain stabilised form. Returns the gradient and whether it
-/// was corrected.
+/// result is the plain stabilised form. Pairs with a body segment take its
+/// mean of `r_ij w/|r_ij|²` and of the matrix's terms ([`Segments`]).
+/// Returns the gradient and whether it was corrected.
 #[allow(clippy::too_many_arguments)]
 pub fn corrected_gradient_with_reference(
     i: usize,
@@ -105,11 +264,11 @@ pub fn corrected_gradient_with_reference(
     values: &[f64],
     neighbours: &NeighbourList,
     constants: &LatticeConstants,
+    segments: Segments,
     counts: impl Fn(usize) -> bool,
     min_fill: f64,
 ) -> (DVec2, bool) {
     let p = positions[i];
-    let radius2 = constants.radius * constants.radius;
     let mut sum = DVec2::ZERO;
     let (mut xx, mut xy, mut yy) = (0.0, 0.0, 0.0);
     for &j in neighbours.of(i) {
@@ -118,18 +277,28 @@ pub fn corrected_gradient_with_reference(
             continue;
         }
         let r_ij = positions[j] - p;
-        let r2 = r_ij.length_squared();
-        if r2 >= radius2 {
+        let reach = segments.reach(i, j, r_ij.length_squared(), constants.radius);
+        if reach == Reach::Beyond {
             continue;
         }
-        let w = weight(r2.sqrt(), constants.radius);
-        if w > 0.0 {
-            sum += r_ij * ((values[j] - reference) * w / r2);
-            let f = w / r2;
-            xx += f * r_ij.x * r_ij.x;
-            xy += f * r_ij.x * r_ij.y;
-            yy += f * r_ij.y * r_ij.y;
-        }
+        let [gx, gy, mxx, mxy, myy] = pair_mean(r_ij, reach.segment(), constants.radius, |r| {
+            let r2 = r.length_squared();
+            if r2 == 0.0 {
+                return [0.0; 5];
+            }
+            let f = weight(r2.sqrt(), constants.radius) / r2;
+            [
+                f * r.x,
+                f * r.y,
+                f * r.x * r.x,
+                f * r.x * r.y,
+                f * r.y * r.y,
+            ]
+        });
+        sum += DVec2::new(gx, gy) * (values[j] - reference);
+        xx += mxx;
+        xy += mxy;
+        yy += myy;
     }
     let inv_n0 = 1.0 / constants.n0;
     let (xx, xy, yy) = (xx * inv_n0, xy * inv_n0, yy * inv_n0);
@@ -193,16 +362,18 @@ pub fn standard_laplacian_coefficient(distance: f64, constants: &LatticeConstant
 ///   (Khayyer & Gotoh 2009, the analytic time derivative of Eq. 9), 1/s;
 /// - `<∇·u>_i = (d/n0) Σ_j (u_ij·r_ij) w(|r_ij|)/|r_ij|²` (the MPS
 ///   divergence model, Eq. 8's form), 1/s.
+///
+/// Pairs with a body segment take its mean of both terms ([`Segments`]).
 pub fn density_rate_and_divergence(
     i: usize,
     positions: &[DVec2],
     velocities: &[DVec2],
     neighbours: &NeighbourList,
     constants: &LatticeConstants,
+    segments: Segments,
     counts: impl Fn(usize) -> bool,
 ) -> (f64, f64) {
     let (xi, vi) = (positions[i], velocities[i]);
-    let radius2 = constants.radius * constants.radius;
     let (mut rate, mut divergence) = (0.0, 0.0);
     for &j in neighbours.of(i) {
         let j = j as usize;
@@ -210,14 +381,25 @@ pub fn density_rate_and_divergence(
             continue;
         }
         let r = positions[j] - xi;
-        let r2 = r.length_squared();
-        if r2 >= radius2 || r2 == 0.0 {
+        let reach = segments.reach(i, j, r.length_squared(), constants.radius);
+        if reach == Reach::Beyond {
             continue;
         }
-        let distance = r2.sqrt();
-        let approach = r.dot(velocities[j] - vi);
-        rate -= constants.radius * approach / (r2 * distance);
-        divergence += approach * weight(distance, constants.radius) / r2;
+        let u = velocities[j] - vi;
+        let [dr, dd] = pair_mean(r, reach.segment(), constants.radius, |r| {
+            let r2 = r.length_squared();
+            if r2 == 0.0 {
+                return [0.0; 2];
+            }
+            let distance = r2.sqrt();
+            let approach = r.dot(u);
+            [
+                -constants.radius * approach / (r2 * distance),
+                approach * weight(distance, constants.radius) / r2,
+            ]
+        });
+        rate += dr;
+        divergence += dd;
     }
     (rate, divergence * DIMENSION / constants.n0)
 }
@@ -225,23 +407,28 @@ pub fn density_rate_and_divergence(
 /// Offset of the weighted neighbour centroid from particle `i`,
 /// `Σ_j w(|r_ij|) r_ij / n_i` (m), over the neighbours within the radius of
 /// `constants` (Xu & Jin 2016's particle-centroid deviation; `n_i` the
-/// particle's number density at that radius). Near zero inside the fluid
-/// however disordered; about `0.3-0.5 l0` on a free surface.
+/// particle's number density at that radius; pairs with a body segment
+/// take its mean). Near zero inside the fluid however disordered; about
+/// `0.3-0.5 l0` on a free surface.
 pub fn centroid_offset(
     i: usize,
     positions: &[DVec2],
     number_density: f64,
     neighbours: &NeighbourList,
     constants: &LatticeConstants,
+    segments: Segments,
 ) -> DVec2 {
     let xi = positions[i];
-    let radius2 = constants.radius * constants.radius;
     let mut sum = DVec2::ZERO;
     for &j in neighbours.of(i) {
         let r = positions[j as usize] - xi;
-        let r2 = r.length_squared();
-        if r2 < radius2 {
-            sum += r * weight(r2.sqrt(), constants.radius);
+        let reach = segments.reach(i, j as usize, r.length_squared(), constants.radius);
+        if reach != Reach::Beyond {
+            let [x, y] = pair_mean(r, reach.segment(), constants.radius, |r| {
+                let w = weight(r.length(), constants.radius);
+                [r.x * w, r.y * w]
+            });
+            sum += DVec2::new(x, y);
         }
     }
     if number_density > 0.0 {
@@ -272,6 +459,110 @@ pub fn vector_laplacian_at(
 mod tests {
     use super::*;
     use crate::mps::neighbours::{Aabb, CellGrid};
+
+    /// A straight face of body surface particles `l0` apart along `y =
+    /// 0`, 41 of them centred on the origin, and one fluid particle at
+    /// `(x, d)`: its number density at `r_e = 2.1 l0`, the body's
+    /// particles as points or as segments.
+    fn density_beside_face(l0: f64, x: f64, d: f64, segments: bool) -> f64 {
+        let mut positions: Vec<DVec2> =
+            (-20..=20).map(|k| DVec2::new(k as f64 * l0, 0.0)).collect();
+        positions.push(DVec2::new(x, d));
+        let n = positions.len();
+        let mut along = vec![DVec2::new(l0, 0.0); n];
+        along[n - 1] = DVec2::ZERO;
+        let mut body = vec![true; n];
+        body[n - 1] = false;
+        let radius = 2.1 * l0;
+        // The list reaches half a segment further for the face's pairs.
+        let extra: Vec<f64> = body
+            .iter()
+            .map(|&b| if b { 0.5 * l0 } else { 0.0 })
+            .collect();
+        let list = neighbours_of_shifted(&positions, radius, &extra);
+        let seg = if segments {
+            Segments::new(&along, &body)
+        } else {
+            Segments::NONE
+        };
+        let mut out = vec![0.0; n];
+        number_density(&positions, &list, radius, seg, |i| i == n - 1, &mut out);
+        out[n - 1]
+    }
+
+    /// Neighbours of points that may lie at negative coordinates, each
+    /// reaching `extra` further.
+    fn neighbours_of_shifted(positions: &[DVec2], radius: f64, extra: &[f64]) -> NeighbourList {
+        let domain = Aabb {
+            min: DVec2::splat(-1.0),
+            max: DVec2::splat(1.0),
+        };
+        let most = extra.iter().cloned().fold(0.0, f64::max);
+        let mut grid = CellGrid::new(domain, radius + most);
+        grid.rebuild(positions);
+        let mut list = NeighbourList::default();
+        grid.neighbour_list_of(positions, radius, Some(extra), |_| true, &mut list);
+        list
+    }
+
+    /// Water sliding along a face of points feels its bumps; along the same
+    /// face as segments it does not, and the mean over a spacing stays.
+    #[test]
+    fn a_face_of_segments_reads_smooth_to_water_sliding_along_it() {
+        let l0 = 0.01;
+        let n0 = LatticeConstants::for_lattice(l0, 2.1 * l0).n0;
+        for d in [1.0, 1.5] {
+            let slide = |segments: bool| -> Vec<f64> {
+                (0..20)
+                    .map(|k| density_beside_face(l0, k as f64 * l0 / 20.0, d * l0, segments))
+                    .collect()
+            };
+            let swing = |v: &[f64]| {
+                v.iter().cloned().fold(f64::MIN, f64::max)
+                    - v.iter().cloned().fold(f64::MAX, f64::min)
+            };
+            let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;
+            let (points, segments) = (slide(false), slide(true));
+            assert!(
+                swing(&points) > 4e-3 * n0,
+                "d = {d} l0: points swing {}",
+                swing(&points) / n0
+            );
+            assert!(
+                swing(&segments) < 0.01 * swing(&points),
+                "d = {d} l0: segments swing {} against the points' {}",
+                swing(&segments) / n0,
+                swing(&points) / n0
+            );
+            assert!(
+                (mean(&segments) / mean(&points) - 1.0).abs() < 5e-4,
+                "d = {d} l0: mean {} against {}",
+                mean(&segments),
+                mean(&points)
+            );
+        }
+    }
+
+    #[test]
+    fn only_pairs_of_a_body_surface_particle_and_a_non_body_one_are_segments() {
+        let t = DVec2::new(0.0, 0.01);
+        // 0 fluid, 1 fluid, 2 body surface, 3 body surface, 4 body interior.
+        let along = [DVec2::ZERO, DVec2::ZERO, t, t, DVec2::ZERO];
+        let body = [false, false, true, true, true];
+        let s = Segments::new(&along, &body);
+        assert_eq!(s.between(0, 2), Some(t));
+        assert_eq!(s.between(2, 0), Some(-t));
+        assert_eq!(s.between(0, 1), None);
+        assert_eq!(s.between(2, 3), None);
+        assert_eq!(s.between(3, 4), None);
+        assert_eq!(s.between(0, 4), None);
+        assert_eq!(Segments::NONE.between(0, 2), None);
+        // A linear function's mean over a segment is its centre value.
+        let [m] = pair_mean(DVec2::new(0.3, 0.2), Some(t), 1.0, |r| {
+            [2.0 * r.x - 5.0 * r.y]
+        });
+        assert!((m - (0.6 - 1.0)).abs() < 1e-15);
+    }
 
     fn lattice(l0: f64, nx: usize, ny: usize) -> Vec<DVec2> {
         (0..nx)
@@ -307,7 +598,14 @@ mod tests {
         let c = LatticeConstants::for_lattice(l0, 2.1 * l0);
         let list = neighbours_of(&positions, c.radius);
         let mut n = vec![0.0; positions.len()];
-        number_density(&positions, &list, c.radius, |_| true, &mut n);
+        number_density(
+            &positions,
+            &list,
+            c.radius,
+            Segments::NONE,
+            |_| true,
+            &mut n,
+        );
         for i in interior(&positions, 3.0 * l0, 0.29) {
             assert!((n[i] - c.n0).abs() < 1e-12);
         }
@@ -357,6 +655,7 @@ mod tests {
                 &values,
                 &list,
                 &c,
+                Segments::NONE,
                 |_| true,
                 0.5,
             );
@@ -387,6 +686,7 @@ mod tests {
                 &values,
                 &list,
                 &c,
+                Segments::NONE,
                 |_| true,
                 0.9,
             );

@@ -19,7 +19,8 @@ use super::kernel::KernelConstants;
 use super::kernel::weight;
 use super::neighbours::NeighbourList;
 use super::operators::{
-    density_rate_and_divergence, higher_order_laplacian_coefficient, standard_laplacian_coefficient,
+    Reach, Segments, density_rate_and_divergence, higher_order_laplacian_coefficient, pair_mean,
+    standard_laplacian_coefficient,
 };
 use super::particles::{ParticleKind, PressureCondition};
 use super::ppe::{BlockOrder, SparseSymmetric};
@@ -51,6 +52,9 @@ pub struct EquationInput<'a> {
     pub previous_pressure: &'a [f64],
     /// Neighbours at the largest radius.
     pub neighbours: &'a NeighbourList,
+    /// The body's surface particles as segments, or none
+    /// ([`Segments`]): the source's pairs and the Laplacian's coefficients.
+    pub segments: Segments<'a>,
     /// Particle indices in the neighbour grid's cell order.
     pub cell_order: &'a [u32],
     /// `n0`, `λ` and radii.
@@ -147,6 +151,19 @@ pub fn laplacian_coefficient(model: LaplacianModel, distance: f64, c: &KernelCon
     }
 }
 
+/// `a_ij` of a pair at `r_ij` within reach: the point pair's, or its mean
+/// over the body segment ([`Segments`]); the same from either row, so the
+/// matrix stays symmetric.
+#[inline]
+fn pair_coefficient(r_ij: DVec2, how: Reach, model: LaplacianModel, c: &KernelConstants) -> f64 {
+    match how {
+        Reach::Segment(a) => pair_mean(r_ij, Some(a), c.laplacian.radius, |r| {
+            [laplacian_coefficient(model, r.length(), c)]
+        })[0],
+        _ => laplacian_coefficient(model, r_ij.length(), c),
+    }
+}
+
 /// The source `b_i` of `<∇²P>_i = b_i` for particle `i` (Pa/m²), by the
 /// settings' [`PressureSource`]; neighbours of every kind count (walls and
 /// dummies at rest, bodies with their velocity).
@@ -169,6 +186,7 @@ pub fn source_term(i: usize, input: &EquationInput) -> f64 {
             input.velocities,
             input.neighbours,
             c,
+            input.segments,
             |_| true,
         )
     };
@@ -276,8 +294,15 @@ pub fn assemble(input: &EquationInput, max_blocks: usize, eq: &mut PressureEquat
     // this test (no square root), and keeps an entry whose coefficient
     // rounds to 0 at `r` within an ulp of `r_e`: a row counted longer than
     // it is filled would leave column-0 entries behind.
-    let radius2 = constants.laplacian.radius * constants.laplacian.radius;
-    let in_reach = |r2: f64| r2 > 0.0 && r2 < radius2;
+    let radius = constants.laplacian.radius;
+    let segments = input.segments;
+    let reach = |i: usize, j: usize, r2: f64| {
+        if r2 > 0.0 {
+            segments.reach(i, j, r2, radius)
+        } else {
+            Reach::Beyond
+        }
+    };
     let (counts, last_column): (Vec<usize>, Vec<u32>) = {
         let unknown_of = &eq.unknown_of;
         cell_rows
@@ -289,8 +314,8 @@ pub fn assemble(input: &EquationInput, max_blocks: usize, eq: &mut PressureEquat
                 let mut last = unknown_of[i];
                 for &j in list.of(i) {
                     let col = unknown_of[j as usize];
-                    if col != NOT_UNKNOWN && in_reach((positions[j as usize] - xi).length_squared())
-                    {
+                    let r2 = (positions[j as usize] - xi).length_squared();
+                    if col != NOT_UNKNOWN && reach(i, j as usize, r2) != Reach::Beyond {
                         count += 1;
                         last = last.max(col);
                     }
@@ -373,11 +398,11 @@ pub fn assemble(input: &EquationInput, max_blocks: usize, eq: &mut PressureEquat
                 if !kinds[ju].in_pressure_equation() {
                     continue;
                 }
-                let r2 = (positions[ju] - xi).length_squared();
-                if !in_reach(r2) {
-                    continue;
-                }
-                let a = laplacian_coefficient(model, r2.sqrt(), constants);
+                let r = positions[ju] - xi;
+                let a = match reach(i, ju, r.length_squared()) {
+                    Reach::Beyond => continue,
+                    how => pair_coefficient(r, how, model, constants),
+                };
                 diag += a;
                 let col = unknown_of[ju];
                 if col != NOT_UNKNOWN {
@@ -394,13 +419,10 @@ pub fn assemble(input: &EquationInput, max_blocks: usize, eq: &mut PressureEquat
                     if col == NOT_UNKNOWN || !order.is_separator(col) {
                         continue;
                     }
-                    let r2 = (positions[j as usize] - xi).length_squared();
-                    if in_reach(r2) {
-                        place(
-                            col,
-                            -laplacian_coefficient(model, r2.sqrt(), constants),
-                            &mut k,
-                        );
+                    let r = positions[j as usize] - xi;
+                    let how = reach(i, j as usize, r.length_squared());
+                    if how != Reach::Beyond {
+                        place(col, -pair_coefficient(r, how, model, constants), &mut k);
                     }
                 }
             }
@@ -501,6 +523,7 @@ mod tests {
             solved_pressure: &b.solved,
             previous_pressure: &b.solved,
             neighbours: &b.list,
+            segments: Segments::NONE,
             cell_order: &b.cell_order,
             constants: &b.constants,
             settings,
@@ -541,6 +564,58 @@ mod tests {
                     }
                 }
             }
+        }
+    }
+
+    /// With the bottom row a body face seen as segments, the matrix stays
+    /// symmetric to the bit, and the face's pairs take the segment means.
+    #[test]
+    fn body_segments_keep_the_matrix_symmetric() {
+        let l0 = 0.01;
+        let mut b = block(l0);
+        let n = b.positions.len();
+        let mut along = vec![DVec2::ZERO; n];
+        let mut body = vec![false; n];
+        for k in 0..24 {
+            b.kinds[k] = ParticleKind::BodySurface;
+            along[k] = DVec2::new(l0, 0.0);
+            body[k] = true;
+        }
+        for laplacian in [LaplacianModel::Standard, LaplacianModel::HigherOrder] {
+            let settings = SolverSettings {
+                laplacian,
+                ..SolverSettings::default()
+            };
+            let points = input(&b, &settings);
+            let with = EquationInput {
+                segments: Segments::new(&along, &body),
+                ..input(&b, &settings)
+            };
+            let (mut eq, mut eq_points) =
+                (PressureEquation::default(), PressureEquation::default());
+            assemble(&with, 2, &mut eq);
+            assemble(&points, 2, &mut eq_points);
+            let m = &eq.matrix;
+            for r in 0..m.rows() {
+                let range = m.row_offsets[r]..m.row_offsets[r + 1];
+                for (k, &c) in m.columns[range.clone()].iter().enumerate() {
+                    let back = entry(m, c as usize, r as u32).expect("mirror entry");
+                    assert_eq!(back, m.values[range.start + k], "{laplacian:?} ({r}, {c})");
+                }
+            }
+            // A face particle and the fluid particle right above it (one
+            // spacing): the segment's mean is not the point's value.
+            let (face, above) = (eq.unknown_of[5] as usize, eq.unknown_of[24 + 5]);
+            let seg = entry(m, face, above).expect("pair");
+            let (face_p, above_p) = (
+                eq_points.unknown_of[5] as usize,
+                eq_points.unknown_of[24 + 5],
+            );
+            let point = entry(&eq_points.matrix, face_p, above_p).expect("pair");
+            assert!(
+                (seg / point - 1.0).abs() > 1e-3,
+                "{laplacian:?}: {seg} against {point}"
+            );
         }
     }
 
@@ -800,6 +875,7 @@ mod tests {
             &b.positions,
             &b.list,
             b.constants.number_density.radius,
+            Segments::NONE,
             |_| true,
             &mut b.number_density,
         );

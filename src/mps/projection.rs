@@ -7,7 +7,7 @@ use rayon::prelude::*;
 
 use super::kernel::LatticeConstants;
 use super::neighbours::NeighbourList;
-use super::operators::corrected_gradient_with_reference;
+use super::operators::{Reach, Segments, corrected_gradient_with_reference, pair_mean};
 use super::particles::{ParticleKind, PressureCondition};
 use super::pressure_equation::NOT_UNKNOWN;
 
@@ -106,7 +106,8 @@ pub fn dynamic_stabilization(
 /// The MPS reading of the concentration: `C_i = n_i/n0` over every particle
 /// (walls and bodies included, so water is pushed off a wall as it is off a
 /// crowded neighbour), and its gradient the kernel's,
-/// `∇C_i = (1/n0) Σ_j w'(r_ij) (r_i - r_j)/r_ij`, `w'(r) = -r_e/r²`.
+/// `∇C_i = (1/n0) Σ_j w'(r_ij) (r_i - r_j)/r_ij`, `w'(r) = -r_e/r²` (pairs
+/// with a body segment take its mean, [`Segments`]).
 /// A free-surface particle is not moved: Lind et al. remove the shift's
 /// component along the surface normal there, and with the normal taken as
 /// `∇C/|∇C|` (the missing neighbours' side) that is all of `-D ∇C`. The
@@ -123,6 +124,7 @@ pub fn particle_shift(
     positions: &[DVec2],
     velocities: &[DVec2],
     neighbours: &NeighbourList,
+    segments: Segments,
     constants: &LatticeConstants,
     coefficient: f64,
     dt: f64,
@@ -142,10 +144,22 @@ pub fn particle_shift(
         }
         let mut gradient = DVec2::ZERO;
         for &j in neighbours.of(i) {
-            let r = positions[i] - positions[j as usize];
-            let d = r.length();
-            if d > 0.0 && d < re {
-                gradient += -re / (d * d) * (r / d);
+            let j = j as usize;
+            let r_ij = positions[j] - positions[i];
+            let r2 = r_ij.length_squared();
+            let reach = segments.reach(i, j, r2, re);
+            if r2 > 0.0 && reach != Reach::Beyond {
+                // `w'(r) (r_i - r_j)/r`, over the body's segment if any.
+                let [x, y] = pair_mean(r_ij, reach.segment(), re, |r| {
+                    let d = r.length();
+                    if d > 0.0 && d < re {
+                        let g = re / (d * d * d);
+                        [g * r.x, g * r.y]
+                    } else {
+                        [0.0; 2]
+                    }
+                });
+                gradient += DVec2::new(x, y);
             }
         }
         gradient /= n0;
@@ -166,7 +180,7 @@ pub fn particle_shift(
 /// `P̂_i` the minimum over the particle and its neighbours in the pressure
 /// equation), corrected by the first-order matrix (GC) for interior
 /// particles whose neighbourhood fill reaches `correction_min_fill`
-/// (`None`: never).
+/// (`None`: never); pairs with a body segment take its mean ([`Segments`]).
 #[allow(clippy::too_many_arguments)]
 pub fn pressure_velocity_change(
     kinds: &[ParticleKind],
@@ -174,6 +188,7 @@ pub fn pressure_velocity_change(
     positions: &[DVec2],
     pressure: &[f64],
     neighbours: &NeighbourList,
+    segments: Segments,
     constants: &LatticeConstants,
     correction_min_fill: Option<f64>,
     dt_over_density: f64,
@@ -201,7 +216,7 @@ pub fn pressure_velocity_change(
                 _ => f64::INFINITY,
             };
             let (grad, _) = corrected_gradient_with_reference(
-                i, minimum, positions, pressure, neighbours, constants, counts, min_fill,
+                i, minimum, positions, pressure, neighbours, constants, segments, counts, min_fill,
             );
             *du = -grad * dt_over_density;
         });
@@ -254,6 +269,7 @@ mod tests {
             &positions,
             &velocities,
             &list,
+            Segments::NONE,
             &constants,
             2.0,
             1e-3,

@@ -77,6 +77,29 @@ pub enum SurfaceCondition {
     Soft,
 }
 
+/// How the water sees a body's surface particles.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum BodyFace {
+    /// The source paper's: each body particle is a point, like every other.
+    /// Water sliding along the face feels the row's bumps, one per `l0`.
+    #[default]
+    Particles,
+    /// mps-lab's own, after the wall weight functions of Harada, Koshizuka
+    /// & Shimazaki (2008) and the polygon walls of Mitsume et al. (2015),
+    /// whose wall contributions depend only on the distance to a smooth
+    /// wall: the body keeps its particles (their pressure equations, the
+    /// probes and the force are unchanged), but each surface particle's
+    /// pairs with particles not of the body (number density, source,
+    /// Laplacian, gradient, surface test, shifting) take the mean of the
+    /// point pair's over the `l0` of face it stands for
+    /// (`operators::Segments`). A straight face then reads as a smooth
+    /// line to water sliding along it. On the 30° entry the probe noise
+    /// falls from 0.17–0.46 to 0.14–0.37 q at 5 mm (three starts) and from
+    /// 0.31–2.36 to 0.22–1.11 q at 2.5 mm (six starts; docs/pressure.md).
+    Segments,
+}
+
 /// Numerical settings of the method: the `[solver]` table of a case file.
 /// Defaults: the source paper's Table 1 and Koshizuka's sample code (see
 /// `docs/pressure.md` for what each scheme measured).
@@ -162,6 +185,8 @@ pub struct SolverSettings {
     /// pushed apart along their pre-correction direction (see
     /// `projection::dynamic_stabilization`).
     pub dynamic_stabilization: bool,
+    /// How the water sees a body's surface particles.
+    pub body_face: BodyFace,
     /// Particle shifting after the correction (`projection::particle_shift`):
     /// Skillen et al.'s constant `A` (they give 1 to 6); 0 is off.
     pub particle_shifting: f64,
@@ -227,6 +252,7 @@ impl Default for SolverSettings {
             gradient_correction: true,
             gradient_correction_min_fill: 0.9,
             dynamic_stabilization: false,
+            body_face: BodyFace::default(),
             particle_shifting: 0.0,
             remove_escaped_fluid: false,
             max_retries: 4,

@@ -8,11 +8,11 @@ use glam::DVec2;
 use super::body::{BodyMotion, RigidBody};
 use super::kernel::KernelConstants;
 use super::neighbours::{Aabb, CellGrid, NeighbourList};
-use super::operators::number_density;
+use super::operators::{Segments, number_density};
 use super::particles::{ParticleKind, Particles};
 use super::ppe::{Iccg, SolveReport, SolverLimits};
 use super::pressure_equation::{self, EquationInput, PressureEquation};
-use super::settings::SolverSettings;
+use super::settings::{BodyFace, SolverSettings};
 use super::{explicit, projection, surface};
 
 /// Physical properties of the fluid and the field it sits in.
@@ -347,6 +347,15 @@ pub struct Simulation {
     solve_threading: SolveThreading,
     /// The pressure solve's warm start (see [`extrapolated_warm_start`]).
     warm_start: Vec<f64>,
+    /// [`BodyFace::Segments`]: each particle's `l0 t` along its face
+    /// (zero but for body surface particles) and whether it is the body's;
+    /// empty otherwise (see [`Segments`]).
+    segment_along: Vec<DVec2>,
+    segment_body: Vec<bool>,
+    /// How much further than the largest radius each particle's pairs
+    /// reach in the neighbour list: half a segment, `l0/2`, for body
+    /// surface particles; empty without segments.
+    segment_reach: Vec<f64>,
 }
 
 /// The warm start of the next pressure solve: each particle's last two
@@ -446,8 +455,10 @@ impl Simulation {
             |(lo, hi), p| (lo.min(*p), hi.max(*p)),
         );
         let extent = high - low;
-        let grid = CellGrid::new(setup.domain, constants.max_radius())
-            .with_column_order(extent.x > extent.y);
+        // Body segments reach half a spacing beyond their particles.
+        let segments = setup.body.is_some() && setup.settings.body_face == BodyFace::Segments;
+        let reach = constants.max_radius() + if segments { 0.5 * l0 } else { 0.0 };
+        let grid = CellGrid::new(setup.domain, reach).with_column_order(extent.x > extent.y);
         let n = setup.particles.len();
         let mut sim = Self {
             fluid: setup.fluid,
@@ -475,6 +486,9 @@ impl Simulation {
             one_thread: None,
             solve_threading: SolveThreading::default(),
             warm_start: Vec::new(),
+            segment_along: Vec::new(),
+            segment_body: Vec::new(),
+            segment_reach: Vec::new(),
             pool: Arc::new(pool),
         };
         if sim.pool.current_num_threads() > 1 {
@@ -652,14 +666,46 @@ impl Simulation {
         self.removed_fluid
     }
 
+    /// The body's surface particles as segments of their faces when the
+    /// settings ask for it ([`BodyFace::Segments`]): each surface
+    /// particle's `l0` along its face's tangent (the keel particle's is
+    /// horizontal, across the two sloping faces it stands for). Redone with
+    /// each neighbour list, since removed fluid shifts the body's indices.
+    fn refresh_segments(&mut self) {
+        self.segment_along.clear();
+        self.segment_body.clear();
+        self.segment_reach.clear();
+        let Some(body) = &self.body else {
+            return;
+        };
+        if self.settings.body_face != BodyFace::Segments {
+            return;
+        }
+        let n = self.particles.len();
+        self.segment_along.resize(n, DVec2::ZERO);
+        self.segment_body.resize(n, false);
+        self.segment_reach.resize(n, 0.0);
+        let l0 = self.settings.l0;
+        for (k, i) in body.particle_range().enumerate() {
+            self.segment_body[i] = true;
+            if self.particles.kind[i] == ParticleKind::BodySurface {
+                self.segment_along[i] = body.shape.normals[k].normalize_or_zero().perp() * l0;
+                self.segment_reach[i] = 0.5 * l0;
+            }
+        }
+    }
+
     fn rebuild_neighbours(&mut self) {
+        self.refresh_segments();
         self.grid.rebuild(&self.particles.position);
         // Only particles in the pressure equation need their own neighbours:
         // dummies are read as neighbours (number density, viscosity) only.
         let kinds = &self.particles.kind;
+        let extra = (!self.segment_reach.is_empty()).then_some(self.segment_reach.as_slice());
         self.grid.neighbour_list_of(
             &self.particles.position,
             self.constants.max_radius(),
+            extra,
             |i| kinds[i].in_pressure_equation(),
             &mut self.neighbours,
         );
@@ -935,6 +981,7 @@ impl Simulation {
         let t = Instant::now();
         self.rebuild_neighbours();
         phases.neighbours += t.elapsed();
+        let segments = Segments::new(&self.segment_along, &self.segment_body);
 
         // 2. Collision; 3. number density at r*, free surface, connectivity.
         let t = Instant::now();
@@ -955,6 +1002,7 @@ impl Simulation {
                 &p.position,
                 &self.neighbours,
                 self.constants.number_density.radius,
+                segments,
                 |i| kinds[i].in_pressure_equation(),
                 &mut p.number_density,
             );
@@ -964,6 +1012,7 @@ impl Simulation {
             &p.position,
             &p.number_density,
             &self.neighbours,
+            segments,
             &self.constants,
             &s,
             &mut p.condition,
@@ -981,6 +1030,7 @@ impl Simulation {
             solved_pressure: extrapolated_warm_start(p, &mut self.warm_start),
             previous_pressure: &p.pressure,
             neighbours: &self.neighbours,
+            segments,
             cell_order: self.grid.sorted(),
             constants: &self.constants,
             settings: &s,
@@ -1049,6 +1099,7 @@ impl Simulation {
             &p.position,
             &p.pressure,
             &self.neighbours,
+            segments,
             &self.constants.number_density,
             s.gradient_correction
                 .then_some(s.gradient_correction_min_fill),
@@ -1090,6 +1141,7 @@ impl Simulation {
                 &p.position,
                 &p.velocity,
                 &self.neighbours,
+                segments,
                 &self.constants.number_density,
                 s.particle_shifting,
                 dt,

@@ -6,7 +6,7 @@ use rayon::prelude::*;
 
 use super::kernel::KernelConstants;
 use super::neighbours::NeighbourList;
-use super::operators::centroid_offset;
+use super::operators::{Segments, centroid_offset};
 use super::particles::{ParticleKind, PressureCondition};
 use super::settings::{SolverSettings, SurfaceDetection};
 
@@ -16,7 +16,8 @@ use super::settings::{SolverSettings, SurfaceDetection};
 /// 2. a particle is free surface when `n*_i < β n0` (β the fluid's or the
 ///    solids' threshold) and, with [`SurfaceDetection::NeighbourDistribution`],
 ///    for fluid, also its weighted neighbour centroid lies at least
-///    `surface_centroid_offset · l0` off the particle (Xu & Jin 2016): a
+///    `surface_centroid_offset · l0` off the particle (Xu & Jin 2016; body
+///    segments as [`Segments`] says): a
 ///    particle whose number density is low only because its neighbours are
 ///    disordered has them all round it and keeps its equation;
 /// 3. every group of interior particles not connected, through Laplacian
@@ -28,6 +29,7 @@ pub fn set_boundary_conditions(
     positions: &[DVec2],
     number_density: &[f64],
     neighbours: &NeighbourList,
+    segments: Segments,
     constants: &KernelConstants,
     settings: &SolverSettings,
     conditions: &mut [PressureCondition],
@@ -60,6 +62,7 @@ pub fn set_boundary_conditions(
                     number_density[i],
                     neighbours,
                     &constants.number_density,
+                    segments,
                 );
                 offset.length() >= limit
             });
@@ -136,6 +139,7 @@ mod tests {
             &positions,
             &list,
             constants.number_density.radius,
+            Segments::NONE,
             |_| true,
             &mut n,
         );
@@ -155,6 +159,7 @@ mod tests {
                 &positions,
                 &n,
                 &list,
+                Segments::NONE,
                 &constants,
                 &settings,
                 &mut conditions,
