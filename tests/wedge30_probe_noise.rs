@@ -1,8 +1,9 @@
 //! The 30° wedge's probe noise (`cases/wedge30_constant_velocity.toml`,
 //! l0 = 5 mm, V = 1 m/s, to 45 ms after contact): the case as shipped (the
 //! soft free-surface condition with number-density detection, the body's
-//! face seen as segments) against the scheme it shipped with before
-//! (Dirichlet, neighbour-distribution detection, a face of particles),
+//! face seen as segments, the higher-order Laplacian) against the scheme it
+//! shipped with before (Dirichlet, neighbour-distribution detection, a face
+//! of particles, the standard Laplacian),
 //! `docs/pressure.md`, "A surface condition that changes continuously" and
 //! "A face the water sees as smooth".
 //!
@@ -13,24 +14,24 @@
 //! q by this figure (docs/pressure.md, "What Wagner's own pressure reads as").
 //!
 //! - The shipped scheme must lower every probe's noise and the force's, and
-//!   halve the probes' on average. Measured (2 threads): before 0.63 / 0.76
-//!   / 1.57 / 1.37 / 0.87 q, shipped 0.16 / 0.21 / 0.19 / 0.32 / 0.34 q (0.26
+//!   halve the probes' on average. Measured (2 threads): before 0.64 / 1.03
+//!   / 1.48 / 1.21 / 0.92 q, shipped 0.14 / 0.20 / 0.23 / 0.23 / 0.19 q (0.19
 //!   of it on average).
 //! - The face as segments against the same case with a face of particles:
 //!   P3-P5 must fall below 0.9 of the particles' noise and P1-P2 stay within
-//!   5 % of it. Measured: 0.17 / 0.22 / 0.30 / 0.41 / 0.43 q → 0.16 / 0.21 /
-//!   0.19 / 0.32 / 0.34 q.
+//!   5 % of it. Measured: 0.21 / 0.28 / 0.38 / 0.42 / 0.38 q → 0.14 / 0.20 /
+//!   0.23 / 0.23 / 0.19 q.
 //! - The pressure issue's targets, noise ≤ 0.4 q and each probe's smoothed
 //!   peak within 15 % of Wagner's Cp_max 7.40: the noise meets it here and
-//!   at two other starts (keel 0.25 and 0.5 mm higher: 0.14-0.37 q over the
-//!   three), the peaks do not (1.08 / 1.14 / 1.09 / 1.07 / 1.29 of Wagner's
-//!   here, 1.03-1.31 over the three): a known failure, ignored,
+//!   at five other starts (0.12-0.34 q over the six), the peaks only at P1,
+//!   P2 and P5 (0.97 / 1.06 / 1.08 / 1.17 / 0.93 of Wagner's here, 0.93-1.27
+//!   over the six): a known failure, ignored,
 //!   `cargo test --release --test wedge30_probe_noise -- --ignored
-//!   --nocapture`. At 2.5 mm the noise is 0.22-1.11 q over six starts
-//!   (P1-P2 under 0.4).
+//!   --nocapture`. At 2.5 mm the noise is 0.16-1.21 q over six starts
+//!   (means 0.20 / 0.23 / 0.33 / 0.53 / 0.77 q).
 //! - The same peaks with `max_dt` 0.1 ms instead of the case's 0.5 ms: they
 //!   must stay within 15 % of the coarse step's. Measured (2 threads): they
-//!   rise by 32 / 43 / 56 / 48 / 22 %, to 1.43-1.70 of Wagner's: the wedge
+//!   rise by 30 / 29 / 29 / 16 / 60 %, to 1.26-1.49 of Wagner's: the wedge
 //!   figures are not converged in the time step (docs/pressure.md, "The 30°
 //!   figures depend on the time step"); a known failure, ignored, in the
 //!   same command (20 s).
@@ -138,11 +139,13 @@ fn case_probe_distances(run: &Run) -> Vec<f64> {
 }
 
 /// The scheme the case shipped with before the soft condition (and
-/// before the body's face was seen as segments).
-const BEFORE: [&str; 3] = [
+/// before the body's face was seen as segments, with the standard
+/// Laplacian).
+const BEFORE: [&str; 4] = [
     "solver.surface_condition=\"dirichlet\"",
     "solver.surface_detection=\"neighbour_distribution\"",
     "solver.body_face=\"particles\"",
+    "solver.laplacian=\"standard\"",
 ];
 
 /// The body's face seen as segments takes the noise off where the water
@@ -194,7 +197,7 @@ fn the_shipped_scheme_lowers_the_probe_noise() {
 }
 
 #[test]
-#[ignore = "known failure: P5's smoothed peak is 1.29 of Wagner's (docs/pressure.md)"]
+#[ignore = "known failure: P4's smoothed peak is 1.17 of Wagner's (docs/pressure.md)"]
 fn probe_noise_and_smoothed_peaks_meet_the_targets() {
     let soft = run("shipped", &[]);
     let cp = wagner_cp_theory(30f64.to_radians());
@@ -215,7 +218,7 @@ fn probe_noise_and_smoothed_peaks_meet_the_targets() {
 }
 
 #[test]
-#[ignore = "known failure: at max_dt 0.1 ms the smoothed peaks rise 22-56 % above those at the case's step (docs/pressure.md)"]
+#[ignore = "known failure: at max_dt 0.1 ms the smoothed peaks rise 16-60 % above those at the case's step (docs/pressure.md)"]
 fn smoothed_peaks_do_not_move_with_a_finer_time_step() {
     let coarse = run("the case's step (max_dt 0.5 ms)", &[]);
     let fine = run("max_dt 0.1 ms", &["solver.max_dt=1e-4"]);
