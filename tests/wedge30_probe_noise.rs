@@ -148,6 +148,15 @@ const BEFORE: [&str; 4] = [
     "solver.laplacian=\"standard\"",
 ];
 
+/// Each probe's noise in `new` over its noise in `old`.
+fn noise_ratios(new: &Figures, old: &Figures) -> Vec<f64> {
+    new.noise
+        .iter()
+        .zip(&old.noise)
+        .map(|(n, o)| n / o)
+        .collect()
+}
+
 /// The body's face seen as segments takes the noise off where the water
 /// slides along the face (P3-P5, past the spray root's first passage);
 /// P1-P2 sit near the keel, where the root's own shape dominates, and must
@@ -156,12 +165,7 @@ const BEFORE: [&str; 4] = [
 fn a_face_of_segments_lowers_the_noise_where_the_water_slides() {
     let points = run("the face as particles", &["solver.body_face=\"particles\""]);
     let segments = run("shipped (segments)", &[]);
-    let ratios: Vec<f64> = segments
-        .noise
-        .iter()
-        .zip(&points.noise)
-        .map(|(s, p)| s / p)
-        .collect();
+    let ratios = noise_ratios(&segments, &points);
     println!("segments over particles: {ratios:.2?}");
     for (k, r) in ratios.iter().enumerate() {
         let most = if k < 2 { 1.05 } else { 0.9 };
@@ -173,12 +177,7 @@ fn a_face_of_segments_lowers_the_noise_where_the_water_slides() {
 fn the_shipped_scheme_lowers_the_probe_noise() {
     let dirichlet = run("before (Dirichlet)", &BEFORE);
     let soft = run("shipped (soft)", &[]);
-    let ratios: Vec<f64> = soft
-        .noise
-        .iter()
-        .zip(&dirichlet.noise)
-        .map(|(s, d)| s / d)
-        .collect();
+    let ratios = noise_ratios(&soft, &dirichlet);
     let mean = ratios.iter().sum::<f64>() / ratios.len() as f64;
     println!("shipped over before: {ratios:.2?}, mean {mean:.2}");
     for (k, r) in ratios.iter().enumerate() {
