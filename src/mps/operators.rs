@@ -21,9 +21,9 @@ pub const DIMENSION: f64 = 2.0;
 /// interaction over that segment, centred on the body particle. A fluid
 /// particle sliding along a straight row of such particles sees a smooth
 /// line of uniform density instead of the row's bumps, whose period `l0`
-/// and amplitude (about 1 % of `n0` in the number density at one spacing
-/// from the face, for `r_e = 2.1 l0`) turn a steady slide into a pressure
-/// noise of period `l0/u_t`.
+/// and amplitude (in the number density, for `r_e = 2.1 l0`, 0.48 % of
+/// `n0` at one spacing from the row, 1.1 % at one and a half) turn a
+/// steady slide into a pressure noise of period `l0/u_t`.
 ///
 /// The mean is 4-point Gauss–Legendre over the part of the segment within
 /// the operator's radius ([`pair_mean`]). A segment pair
