@@ -54,6 +54,14 @@ impl<'a> Segments<'a> {
         Self { along, body }
     }
 
+    /// Whether any particle is a segment. The operators run their plain
+    /// point-pair loops, unchanged to the bit and as fast as before, when
+    /// none is.
+    #[inline]
+    pub fn is_active(&self) -> bool {
+        !self.along.is_empty()
+    }
+
     /// Whether the pair `(i, j)`, `r2` apart squared, counts for an
     /// operator of `radius`, and as what: a point pair within `radius`, a
     /// segment pair (see [`Self::between`]) while its segment reaches
@@ -178,10 +186,12 @@ pub fn number_density(
     out: &mut [f64],
 ) {
     out.par_iter_mut().enumerate().for_each(|(i, n)| {
-        *n = if wanted(i) {
-            // The list may be built at a larger radius: the square test
-            // skips the square root of the neighbours beyond this one.
-            let p = positions[i];
+        // The list may be built at a larger radius: the square test
+        // skips the square root of the neighbours beyond this one.
+        let p = positions[i];
+        *n = if !wanted(i) {
+            0.0
+        } else if segments.is_active() {
             neighbours
                 .of(i)
                 .iter()
@@ -198,7 +208,19 @@ pub fn number_density(
                 })
                 .sum()
         } else {
-            0.0
+            let radius2 = radius * radius;
+            neighbours
+                .of(i)
+                .iter()
+                .map(|&j| {
+                    let r2 = (positions[j as usize] - p).length_squared();
+                    if r2 < radius2 {
+                        weight(r2.sqrt(), radius)
+                    } else {
+                        0.0
+                    }
+                })
+                .sum()
         };
     });
 }
@@ -269,6 +291,7 @@ pub fn corrected_gradient_with_reference(
     min_fill: f64,
 ) -> (DVec2, bool) {
     let p = positions[i];
+    let radius2 = constants.radius * constants.radius;
     let mut sum = DVec2::ZERO;
     let (mut xx, mut xy, mut yy) = (0.0, 0.0, 0.0);
     for &j in neighbours.of(i) {
@@ -277,7 +300,23 @@ pub fn corrected_gradient_with_reference(
             continue;
         }
         let r_ij = positions[j] - p;
-        let reach = segments.reach(i, j, r_ij.length_squared(), constants.radius);
+        let r2 = r_ij.length_squared();
+        let segment = segments.between(i, j);
+        if segment.is_none() {
+            if r2 >= radius2 {
+                continue;
+            }
+            let w = weight(r2.sqrt(), constants.radius);
+            if w > 0.0 {
+                sum += r_ij * ((values[j] - reference) * w / r2);
+                let f = w / r2;
+                xx += f * r_ij.x * r_ij.x;
+                xy += f * r_ij.x * r_ij.y;
+                yy += f * r_ij.y * r_ij.y;
+            }
+            continue;
+        }
+        let reach = segments.reach(i, j, r2, constants.radius);
         if reach == Reach::Beyond {
             continue;
         }
@@ -374,6 +413,7 @@ pub fn density_rate_and_divergence(
     counts: impl Fn(usize) -> bool,
 ) -> (f64, f64) {
     let (xi, vi) = (positions[i], velocities[i]);
+    let radius2 = constants.radius * constants.radius;
     let (mut rate, mut divergence) = (0.0, 0.0);
     for &j in neighbours.of(i) {
         let j = j as usize;
@@ -381,7 +421,19 @@ pub fn density_rate_and_divergence(
             continue;
         }
         let r = positions[j] - xi;
-        let reach = segments.reach(i, j, r.length_squared(), constants.radius);
+        let r2 = r.length_squared();
+        let segment = segments.between(i, j);
+        if segment.is_none() {
+            if r2 >= radius2 || r2 == 0.0 {
+                continue;
+            }
+            let distance = r2.sqrt();
+            let approach = r.dot(velocities[j] - vi);
+            rate -= constants.radius * approach / (r2 * distance);
+            divergence += approach * weight(distance, constants.radius) / r2;
+            continue;
+        }
+        let reach = segments.reach(i, j, r2, constants.radius);
         if reach == Reach::Beyond {
             continue;
         }
@@ -419,10 +471,18 @@ pub fn centroid_offset(
     segments: Segments,
 ) -> DVec2 {
     let xi = positions[i];
+    let radius2 = constants.radius * constants.radius;
     let mut sum = DVec2::ZERO;
     for &j in neighbours.of(i) {
         let r = positions[j as usize] - xi;
-        let reach = segments.reach(i, j as usize, r.length_squared(), constants.radius);
+        let r2 = r.length_squared();
+        if !segments.is_active() {
+            if r2 < radius2 {
+                sum += r * weight(r2.sqrt(), constants.radius);
+            }
+            continue;
+        }
+        let reach = segments.reach(i, j as usize, r2, constants.radius);
         if reach != Reach::Beyond {
             let [x, y] = pair_mean(r, reach.segment(), constants.radius, |r| {
                 let w = weight(r.length(), constants.radius);

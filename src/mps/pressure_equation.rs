@@ -151,17 +151,30 @@ pub fn laplacian_coefficient(model: LaplacianModel, distance: f64, c: &KernelCon
     }
 }
 
-/// `a_ij` of a pair at `r_ij` within reach: the point pair's, or its mean
-/// over the body segment ([`Segments`]); the same from either row, so the
-/// matrix stays symmetric.
-#[inline]
-fn pair_coefficient(r_ij: DVec2, how: Reach, model: LaplacianModel, c: &KernelConstants) -> f64 {
+/// `a_ij` of a pair at `r_ij` within reach of `how`: the point pair's
+/// (`r2` is `|r_ij|²`), or its mean over the body segment ([`Segments`]);
+/// the same from either row, so the matrix stays symmetric.
+#[inline(always)]
+fn pair_coefficient(
+    r_ij: DVec2,
+    r2: f64,
+    how: Reach,
+    model: LaplacianModel,
+    c: &KernelConstants,
+) -> f64 {
     match how {
-        Reach::Segment(a) => pair_mean(r_ij, Some(a), c.laplacian.radius, |r| {
-            [laplacian_coefficient(model, r.length(), c)]
-        })[0],
-        _ => laplacian_coefficient(model, r_ij.length(), c),
+        Reach::Segment(a) => segment_coefficient(r_ij, a, model, c),
+        _ => laplacian_coefficient(model, r2.sqrt(), c),
     }
+}
+
+/// The segment's mean of `a_ij` (out of line: few pairs take it, and the
+/// point pairs' loop stays tight).
+#[inline(never)]
+fn segment_coefficient(r_ij: DVec2, a: DVec2, model: LaplacianModel, c: &KernelConstants) -> f64 {
+    pair_mean(r_ij, Some(a), c.laplacian.radius, |r| {
+        [laplacian_coefficient(model, r.length(), c)]
+    })[0]
 }
 
 /// The source `b_i` of `<∇²P>_i = b_i` for particle `i` (Pa/m²), by the
@@ -295,12 +308,20 @@ pub fn assemble(input: &EquationInput, max_blocks: usize, eq: &mut PressureEquat
     // rounds to 0 at `r` within an ulp of `r_e`: a row counted longer than
     // it is filled would leave column-0 entries behind.
     let radius = constants.laplacian.radius;
+    let radius2 = radius * radius;
     let segments = input.segments;
+    let active = segments.is_active();
     let reach = |i: usize, j: usize, r2: f64| {
-        if r2 > 0.0 {
-            segments.reach(i, j, r2, radius)
-        } else {
+        if r2 <= 0.0 {
             Reach::Beyond
+        } else if !active {
+            if r2 < radius2 {
+                Reach::Point
+            } else {
+                Reach::Beyond
+            }
+        } else {
+            segments.reach(i, j, r2, radius)
         }
     };
     let (counts, last_column): (Vec<usize>, Vec<u32>) = {
@@ -399,9 +420,10 @@ pub fn assemble(input: &EquationInput, max_blocks: usize, eq: &mut PressureEquat
                     continue;
                 }
                 let r = positions[ju] - xi;
-                let a = match reach(i, ju, r.length_squared()) {
+                let r2 = r.length_squared();
+                let a = match reach(i, ju, r2) {
                     Reach::Beyond => continue,
-                    how => pair_coefficient(r, how, model, constants),
+                    how => pair_coefficient(r, r2, how, model, constants),
                 };
                 diag += a;
                 let col = unknown_of[ju];
@@ -420,9 +442,10 @@ pub fn assemble(input: &EquationInput, max_blocks: usize, eq: &mut PressureEquat
                         continue;
                     }
                     let r = positions[j as usize] - xi;
-                    let how = reach(i, j as usize, r.length_squared());
+                    let r2 = r.length_squared();
+                    let how = reach(i, j as usize, r2);
                     if how != Reach::Beyond {
-                        place(col, -pair_coefficient(r, how, model, constants), &mut k);
+                        place(col, -pair_coefficient(r, r2, how, model, constants), &mut k);
                     }
                 }
             }

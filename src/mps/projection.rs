@@ -145,6 +145,14 @@ pub fn particle_shift(
         let mut gradient = DVec2::ZERO;
         for &j in neighbours.of(i) {
             let j = j as usize;
+            if segments.between(i, j).is_none() {
+                let r = positions[i] - positions[j];
+                let d = r.length();
+                if d > 0.0 && d < re {
+                    gradient += -re / (d * d) * (r / d);
+                }
+                continue;
+            }
             let r_ij = positions[j] - positions[i];
             let r2 = r_ij.length_squared();
             let reach = segments.reach(i, j, r2, re);
