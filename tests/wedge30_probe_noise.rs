@@ -28,7 +28,7 @@
 //!   over the six): a known failure, ignored,
 //!   `cargo test --release --test wedge30_probe_noise -- --ignored
 //!   --nocapture`. At 2.5 mm the noise is 0.16-1.21 q over six starts
-//!   (means 0.20 / 0.23 / 0.33 / 0.53 / 0.77 q).
+//!   (means 0.20 / 0.23 / 0.33 / 0.52 / 0.76 q).
 //! - The same peaks with `max_dt` 0.1 ms instead of the case's 0.5 ms: they
 //!   must stay within 15 % of the coarse step's. Measured (2 threads): they
 //!   rise by 30 / 29 / 29 / 16 / 60 %, to 1.26-1.49 of Wagner's: the wedge

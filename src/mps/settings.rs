@@ -96,7 +96,7 @@ pub enum BodyFace {
     /// (`operators::Segments`). A straight face then reads as a smooth
     /// line to water sliding along it. On the 30° entry the probe noise
     /// falls from 0.17–0.46 to 0.14–0.37 q at 5 mm (three starts) and from
-    /// 0.31–2.36 to 0.22–1.11 q at 2.5 mm (six starts; docs/pressure.md).
+    /// 0.31–2.09 to 0.22–1.11 q at 2.5 mm (six starts; docs/pressure.md).
     Segments,
 }
 
