@@ -21,14 +21,15 @@
 //!   P3-P5 must fall below 0.9 of the particles' noise and P1-P2 stay within
 //!   5 % of it. Measured: 0.21 / 0.28 / 0.38 / 0.42 / 0.38 q → 0.14 / 0.20 /
 //!   0.23 / 0.23 / 0.19 q.
-//! - The pressure issue's targets, noise ≤ 0.4 q and each probe's smoothed
-//!   peak within 15 % of Wagner's Cp_max 7.40: the noise meets it here and
-//!   at five other starts (0.12-0.34 q over the six), the peaks only at P1,
-//!   P2 and P5 (0.97 / 1.06 / 1.08 / 1.17 / 0.93 of Wagner's here, 0.93-1.27
-//!   over the six): a known failure, ignored,
-//!   `cargo test --release --test wedge30_probe_noise -- --ignored
-//!   --nocapture`. At 2.5 mm the noise is 0.16-1.21 q over six starts
-//!   (means 0.20 / 0.23 / 0.33 / 0.52 / 0.76 q).
+//! - The pressure issue's noise target, ≤ 0.4 q at every probe: met here
+//!   (0.14-0.23 q) and at five other starts (0.12-0.34 q over the six). At
+//!   2.5 mm it is not: 0.16-1.21 q over six starts (means 0.20 / 0.23 /
+//!   0.33 / 0.52 / 0.76 q; docs/pressure.md).
+//! - Its peak target, each probe's smoothed peak within 15 % of Wagner's
+//!   Cp_max 7.40: met at P1, P2, P3 and P5 (0.97 / 1.06 / 1.08 / 1.17 /
+//!   0.93 of Wagner's here, 0.93-1.27 over the six starts): a known
+//!   failure, ignored, `cargo test --release --test wedge30_probe_noise --
+//!   --ignored --nocapture`.
 //! - The same peaks with `max_dt` 0.1 ms instead of the case's 0.5 ms: they
 //!   must stay within 15 % of the coarse step's. Measured (2 threads): they
 //!   rise by 30 / 29 / 29 / 16 / 60 %, to 1.26-1.49 of Wagner's: the wedge
@@ -195,24 +196,30 @@ fn the_shipped_scheme_lowers_the_probe_noise() {
     );
 }
 
+/// The pressure issue's noise bar at 5 mm: every probe's noise at most
+/// 0.4 q.
+#[test]
+fn probe_noise_meets_the_target() {
+    let shipped = run("shipped", &[]);
+    for (k, n) in shipped.noise.iter().enumerate() {
+        assert!(*n <= 0.4, "P{}: noise {n:.2} q > 0.4", k + 1);
+    }
+}
+
+/// The pressure issue's peak bar: each probe's smoothed peak within 15 %
+/// of Wagner's `Cp_max`.
 #[test]
 #[ignore = "known failure: P4's smoothed peak is 1.17 of Wagner's (docs/pressure.md)"]
-fn probe_noise_and_smoothed_peaks_meet_the_targets() {
-    let soft = run("shipped", &[]);
+fn smoothed_peaks_meet_the_target() {
+    let shipped = run("shipped", &[]);
     let cp = wagner_cp_theory(30f64.to_radians());
-    let mut failures = Vec::new();
-    for (k, (n, p)) in soft.noise.iter().zip(&soft.smoothed_peaks).enumerate() {
-        if *n > 0.4 {
-            failures.push(format!("P{}: noise {n:.2} q > 0.4", k + 1));
-        }
-        if (p / cp - 1.0).abs() > 0.15 {
-            failures.push(format!(
-                "P{}: smoothed peak {:.2} of Wagner's",
-                k + 1,
-                p / cp
-            ));
-        }
-    }
+    let failures: Vec<String> = shipped
+        .smoothed_peaks
+        .iter()
+        .enumerate()
+        .filter(|(_, p)| (*p / cp - 1.0).abs() > 0.15)
+        .map(|(k, p)| format!("P{}: smoothed peak {:.2} of Wagner's", k + 1, p / cp))
+        .collect();
     assert!(failures.is_empty(), "{}", failures.join("\n"));
 }
 
