@@ -48,6 +48,71 @@ impl NeighbourList {
     pub fn is_empty(&self) -> bool {
         self.len() == 0
     }
+
+    /// Writes into `out` the pairs of this list within `radius` (m) of
+    /// each other at `positions`, each row in this list's order: with
+    /// `extra`, a pair `(i, j)` counts within `radius + max(extra_i,
+    /// extra_j)`, as in [`CellGrid::neighbour_list_of`]. The bound is a
+    /// hair wider than the operators' (`1 + 1e-9`), so that every pair an
+    /// operator of that radius counts is kept, in the same order: an
+    /// operator summing over `out` gives the same bits as over this list.
+    /// For the operators of the number-density radius when the
+    /// Laplacian's is larger (the paper's 2.1 and 4.0 `l0`): a quarter of
+    /// the pairs.
+    pub fn within(
+        &self,
+        positions: &[DVec2],
+        radius: f64,
+        extra: Option<&[f64]>,
+        out: &mut NeighbourList,
+    ) {
+        const ROWS_PER_CHUNK: usize = 256;
+        let n = self.len();
+        let widen = 1.0 + 1e-9;
+        let chunks: Vec<(Vec<usize>, Vec<u32>)> = (0..n.div_ceil(ROWS_PER_CHUNK))
+            .into_par_iter()
+            .map(|c| {
+                let rows = c * ROWS_PER_CHUNK..((c + 1) * ROWS_PER_CHUNK).min(n);
+                let mut counts = Vec::with_capacity(rows.len());
+                let mut indices = Vec::with_capacity(rows.len() * 16);
+                for i in rows {
+                    let before = indices.len();
+                    let p = positions[i];
+                    let own = extra.map_or(0.0, |e| e[i]);
+                    for &j in self.of(i) {
+                        let more = extra.map_or(0.0, |e| e[j as usize]);
+                        let reach = (radius + own.max(more)) * widen;
+                        if (positions[j as usize] - p).length_squared() < reach * reach {
+                            indices.push(j);
+                        }
+                    }
+                    counts.push(indices.len() - before);
+                }
+                (counts, indices)
+            })
+            .collect();
+        out.join(&chunks);
+    }
+
+    /// Replaces this list by chunks of consecutive rows, each chunk its
+    /// rows' neighbour counts and their neighbours, in order.
+    fn join(&mut self, chunks: &[(Vec<usize>, Vec<u32>)]) {
+        let n: usize = chunks.iter().map(|(counts, _)| counts.len()).sum();
+        self.offsets.clear();
+        self.offsets.reserve(n + 1);
+        self.offsets.push(0);
+        self.indices.clear();
+        self.indices
+            .reserve(chunks.iter().map(|(_, idx)| idx.len()).sum());
+        let mut total = 0;
+        for (counts, indices) in chunks {
+            for c in counts {
+                total += c;
+                self.offsets.push(total);
+            }
+            self.indices.extend_from_slice(indices);
+        }
+    }
 }
 
 /// A uniform grid of square cells of side `cell_size` over a fixed domain;
@@ -243,20 +308,7 @@ impl CellGrid {
                 (counts, indices)
             })
             .collect();
-        list.offsets.clear();
-        list.offsets.reserve(n + 1);
-        list.offsets.push(0);
-        list.indices.clear();
-        list.indices
-            .reserve(chunks.iter().map(|(_, idx)| idx.len()).sum());
-        let mut total = 0;
-        for (counts, indices) in &chunks {
-            for c in counts {
-                total += c;
-                list.offsets.push(total);
-            }
-            list.indices.extend_from_slice(indices);
-        }
+        list.join(&chunks);
     }
 }
 
@@ -366,6 +418,67 @@ mod tests {
             total > 10 * positions.len(),
             "the test cloud must have neighbours"
         );
+    }
+
+    /// The pairs within a smaller radius, kept in the larger list's order:
+    /// the brute-force answer, and with `extra` the wider reach.
+    #[test]
+    fn a_list_cut_to_a_smaller_radius_keeps_its_order() {
+        let positions = cloud(2000, 1.0);
+        let (long, short) = (0.06, 0.03);
+        let (_, list) = grid_and_list_for_test(&positions, long);
+        let mut cut = NeighbourList::default();
+        list.within(&positions, short, None, &mut cut);
+        let oracle = brute_force_neighbours(&positions, short);
+        assert_eq!(cut.len(), positions.len());
+        for (i, expected) in oracle.iter().enumerate() {
+            let kept: Vec<u32> = list
+                .of(i)
+                .iter()
+                .copied()
+                .filter(|j| expected.contains(j))
+                .collect();
+            assert_eq!(cut.of(i), kept.as_slice(), "particle {i}");
+        }
+        // Every tenth particle reaching 0.01 further.
+        let extra: Vec<f64> = (0..positions.len())
+            .map(|i| if i % 10 == 0 { 0.01 } else { 0.0 })
+            .collect();
+        list.within(&positions, short, Some(&extra), &mut cut);
+        for i in 0..positions.len() {
+            let expected: Vec<u32> = list
+                .of(i)
+                .iter()
+                .copied()
+                .filter(|&j| {
+                    let reach = short + extra[i].max(extra[j as usize]);
+                    (positions[j as usize] - positions[i]).length() < reach
+                })
+                .collect();
+            assert_eq!(cut.of(i), expected.as_slice(), "particle {i}");
+        }
+    }
+
+    /// An operator of the smaller radius sums the same pairs in the same
+    /// order over the cut list: the same bits.
+    #[test]
+    fn an_operator_over_the_cut_list_gives_the_same_bits() {
+        use crate::mps::operators::{Segments, number_density};
+        let positions = cloud(2000, 1.0);
+        let (long, short) = (0.06, 0.03);
+        let (_, list) = grid_and_list_for_test(&positions, long);
+        let mut cut = NeighbourList::default();
+        list.within(&positions, short, None, &mut cut);
+        let density = |l: &NeighbourList| {
+            let mut n = vec![0.0; positions.len()];
+            number_density(&positions, l, short, Segments::NONE, |_| true, &mut n);
+            n
+        };
+        let (full, fewer) = (density(&list), density(&cut));
+        assert!(full.iter().any(|&n| n > 0.0));
+        for (i, (a, b)) in full.iter().zip(&fewer).enumerate() {
+            assert_eq!(a.to_bits(), b.to_bits(), "particle {i}");
+        }
     }
 
     #[test]

@@ -206,7 +206,8 @@ pub fn number_density(
                         }
                     }
                 })
-                .sum()
+                .sum::<f64>()
+                + 0.0
         } else {
             let radius2 = radius * radius;
             neighbours
@@ -220,7 +221,10 @@ pub fn number_density(
                         0.0
                     }
                 })
-                .sum()
+                .sum::<f64>()
+                // An empty sum is -0.0; `+ 0.0` makes it +0.0, as a sum of
+                // zeros over a longer list reads, and changes no other value.
+                + 0.0
         };
     });
 }

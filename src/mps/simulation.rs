@@ -315,6 +315,12 @@ pub struct Simulation {
     domain: Aabb,
     grid: CellGrid,
     neighbours: NeighbourList,
+    /// The pairs of `neighbours` within the number-density radius at `r*`
+    /// (after the collision), when the Laplacian's radius is larger: the
+    /// number density and the pressure gradient then run over a quarter
+    /// of the pairs (2.1 and 4.0 `l0`, the paper's), to the same bits.
+    /// Empty when the radii are equal.
+    near_neighbours: NeighbourList,
     equation: PressureEquation,
     iccg: Iccg,
     /// `ν ∇²u` of the fluid particles, m/s².
@@ -469,6 +475,7 @@ impl Simulation {
             domain: setup.domain,
             grid,
             neighbours: NeighbourList::default(),
+            near_neighbours: NeighbourList::default(),
             equation: PressureEquation::default(),
             iccg: Iccg::default(),
             viscous_acceleration: vec![DVec2::ZERO; n],
@@ -996,11 +1003,23 @@ impl Simulation {
             dt,
             &mut self.collision_velocity_change,
         );
+        let near = if self.constants.number_density.radius < self.constants.laplacian.radius {
+            let extra = (!self.segment_reach.is_empty()).then_some(self.segment_reach.as_slice());
+            self.neighbours.within(
+                &p.position,
+                self.constants.number_density.radius,
+                extra,
+                &mut self.near_neighbours,
+            );
+            &self.near_neighbours
+        } else {
+            &self.neighbours
+        };
         {
             let kinds = &p.kind;
             number_density(
                 &p.position,
-                &self.neighbours,
+                near,
                 self.constants.number_density.radius,
                 segments,
                 |i| kinds[i].in_pressure_equation(),
@@ -1098,7 +1117,7 @@ impl Simulation {
             &p.condition,
             &p.position,
             &p.pressure,
-            &self.neighbours,
+            near,
             segments,
             &self.constants.number_density,
             s.gradient_correction
