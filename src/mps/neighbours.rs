@@ -66,38 +66,40 @@ impl NeighbourList {
         extra: Option<&[f64]>,
         out: &mut NeighbourList,
     ) {
-        const ROWS_PER_CHUNK: usize = 256;
-        let n = self.len();
         let widen = 1.0 + 1e-9;
+        out.fill_rows(self.len(), 16, |i, indices| {
+            let p = positions[i];
+            let own = extra.map_or(0.0, |e| e[i]);
+            for &j in self.of(i) {
+                let more = extra.map_or(0.0, |e| e[j as usize]);
+                let reach = (radius + own.max(more)) * widen;
+                if (positions[j as usize] - p).length_squared() < reach * reach {
+                    indices.push(j);
+                }
+            }
+        });
+    }
+
+    /// Fills this list with `n` rows in parallel, `row(i, out)` pushing
+    /// the neighbours of `i` (about `per_row` of them): each chunk of rows
+    /// fills its own buffer, and the buffers are joined in order, so the
+    /// result is independent of the thread count.
+    fn fill_rows(&mut self, n: usize, per_row: usize, row: impl Fn(usize, &mut Vec<u32>) + Sync) {
+        const ROWS_PER_CHUNK: usize = 256;
         let chunks: Vec<(Vec<usize>, Vec<u32>)> = (0..n.div_ceil(ROWS_PER_CHUNK))
             .into_par_iter()
             .map(|c| {
                 let rows = c * ROWS_PER_CHUNK..((c + 1) * ROWS_PER_CHUNK).min(n);
                 let mut counts = Vec::with_capacity(rows.len());
-                let mut indices = Vec::with_capacity(rows.len() * 16);
+                let mut indices = Vec::with_capacity(rows.len() * per_row);
                 for i in rows {
                     let before = indices.len();
-                    let p = positions[i];
-                    let own = extra.map_or(0.0, |e| e[i]);
-                    for &j in self.of(i) {
-                        let more = extra.map_or(0.0, |e| e[j as usize]);
-                        let reach = (radius + own.max(more)) * widen;
-                        if (positions[j as usize] - p).length_squared() < reach * reach {
-                            indices.push(j);
-                        }
-                    }
+                    row(i, &mut indices);
                     counts.push(indices.len() - before);
                 }
                 (counts, indices)
             })
             .collect();
-        out.join(&chunks);
-    }
-
-    /// Replaces this list by chunks of consecutive rows, each chunk its
-    /// rows' neighbour counts and their neighbours, in order.
-    fn join(&mut self, chunks: &[(Vec<usize>, Vec<u32>)]) {
-        let n: usize = chunks.iter().map(|(counts, _)| counts.len()).sum();
         self.offsets.clear();
         self.offsets.reserve(n + 1);
         self.offsets.push(0);
@@ -105,7 +107,7 @@ impl NeighbourList {
         self.indices
             .reserve(chunks.iter().map(|(_, idx)| idx.len()).sum());
         let mut total = 0;
-        for (counts, indices) in chunks {
+        for (counts, indices) in &chunks {
             for c in counts {
                 total += c;
                 self.offsets.push(total);
@@ -287,28 +289,12 @@ impl CellGrid {
             radius + extra.map_or(0.0, |e| e.iter().cloned().fold(0.0, f64::max))
                 <= self.cell_size * (1.0 + 1e-12)
         );
-        // One distance pass: each chunk of rows fills its own buffer, and the
-        // buffers are joined in order (the result is independent of the
-        // thread count).
-        const ROWS_PER_CHUNK: usize = 256;
-        let n = positions.len();
-        let chunks: Vec<(Vec<usize>, Vec<u32>)> = (0..n.div_ceil(ROWS_PER_CHUNK))
-            .into_par_iter()
-            .map(|c| {
-                let rows = c * ROWS_PER_CHUNK..((c + 1) * ROWS_PER_CHUNK).min(n);
-                let mut counts = Vec::with_capacity(rows.len());
-                let mut indices = Vec::with_capacity(rows.len() * 64);
-                for i in rows {
-                    let before = indices.len();
-                    if wanted(i) {
-                        self.push_near(positions, i, radius, extra, &mut indices);
-                    }
-                    counts.push(indices.len() - before);
-                }
-                (counts, indices)
-            })
-            .collect();
-        list.join(&chunks);
+        // One distance pass.
+        list.fill_rows(positions.len(), 64, |i, indices| {
+            if wanted(i) {
+                self.push_near(positions, i, radius, extra, indices);
+            }
+        });
     }
 }
 
@@ -420,15 +406,22 @@ mod tests {
         );
     }
 
-    /// The pairs within a smaller radius, kept in the larger list's order:
-    /// the brute-force answer, and with `extra` the wider reach.
-    #[test]
-    fn a_list_cut_to_a_smaller_radius_keeps_its_order() {
+    /// A cloud, its list within 0.06 and that list cut to 0.03 (the
+    /// short radius is returned too).
+    fn cut_cloud() -> (Vec<DVec2>, f64, NeighbourList, NeighbourList) {
         let positions = cloud(2000, 1.0);
         let (long, short) = (0.06, 0.03);
         let (_, list) = grid_and_list_for_test(&positions, long);
         let mut cut = NeighbourList::default();
         list.within(&positions, short, None, &mut cut);
+        (positions, short, list, cut)
+    }
+
+    /// The pairs within a smaller radius, kept in the larger list's order:
+    /// the brute-force answer, and with `extra` the wider reach.
+    #[test]
+    fn a_list_cut_to_a_smaller_radius_keeps_its_order() {
+        let (positions, short, list, mut cut) = cut_cloud();
         let oracle = brute_force_neighbours(&positions, short);
         assert_eq!(cut.len(), positions.len());
         for (i, expected) in oracle.iter().enumerate() {
@@ -464,11 +457,7 @@ mod tests {
     #[test]
     fn an_operator_over_the_cut_list_gives_the_same_bits() {
         use crate::mps::operators::{Segments, number_density};
-        let positions = cloud(2000, 1.0);
-        let (long, short) = (0.06, 0.03);
-        let (_, list) = grid_and_list_for_test(&positions, long);
-        let mut cut = NeighbourList::default();
-        list.within(&positions, short, None, &mut cut);
+        let (positions, short, list, cut) = cut_cloud();
         let density = |l: &NeighbourList| {
             let mut n = vec![0.0; positions.len()];
             number_density(&positions, l, short, Segments::NONE, |_| true, &mut n);
