@@ -1392,4 +1392,97 @@ mod tests {
         let mut sim = drifting_block(settings);
         assert!(matches!(sim.step(), Err(SimError::Jump { .. })));
     }
+    /// Mean `|∇·u|` of `u_x = A sin(2πx/λ + 0.3)` over the middle of a
+    /// 64 × 40 block of fluid (`l0` = 1 cm, no gravity, free surface all
+    /// round) before and after one step of the wedge cases' divergence
+    /// source (γ = 0, incompressible, Laplacian radius 2.1 `l0`).
+    fn divergence_before_and_after_one_step(wavelength_in_l0: f64) -> (f64, f64) {
+        use super::super::neighbours::grid_and_list_for_test;
+        use super::super::settings::{PressureSource, SurfaceDetection};
+        let l0 = 0.01;
+        let settings = SolverSettings {
+            l0,
+            courant: 1.0,
+            max_dt: 1e-3,
+            radius_laplacian: 2.1,
+            pressure_source: PressureSource::Mixed,
+            mixed_source_weight: 0.0,
+            sound_speed: 0.0,
+            surface_detection: SurfaceDetection::NeighbourDistribution,
+            ppe_tolerance: 1e-10,
+            ppe_max_iterations: 1000,
+            clamp_negative_pressure: false,
+            collision_distance: 0.0,
+            threads: 1,
+            ..SolverSettings::default()
+        };
+        let mut particles = Particles::default();
+        for i in 0..64 {
+            for j in 0..40 {
+                let x = DVec2::new(i as f64 - 32.0, j as f64 - 20.0) * l0;
+                particles.push(ParticleKind::Fluid, x);
+            }
+        }
+        let k = std::f64::consts::TAU / (wavelength_in_l0 * l0);
+        for (v, x) in particles.velocity.iter_mut().zip(&particles.position) {
+            *v = DVec2::new(1e-3 * (k * x.x + 0.3).sin(), 0.0);
+        }
+        let mut sim = Simulation::new(SimulationSetup {
+            fluid: FluidProperties {
+                density: 1000.0,
+                kinematic_viscosity: 0.0,
+                gravity: DVec2::ZERO,
+            },
+            settings,
+            particles,
+            body: None,
+            domain: Aabb {
+                min: DVec2::splat(-1.0),
+                max: DVec2::splat(1.0),
+            },
+        })
+        .expect("simulation builds");
+        let c = sim.constants().number_density;
+        // Mean |∇·u| over the particles at least 11 l0 from the surface.
+        let divergence = |p: &Particles| {
+            let (_, list) = grid_and_list_for_test(&p.position, c.radius);
+            let middle: Vec<f64> = (0..p.len())
+                .filter(|&i| p.position[i].x.abs() < 0.2 && p.position[i].y.abs() < 0.08)
+                .map(|i| {
+                    let (_, d) = super::super::operators::density_rate_and_divergence(
+                        i,
+                        &p.position,
+                        &p.velocity,
+                        &list,
+                        &c,
+                        Segments::NONE,
+                        |_| true,
+                    );
+                    d.abs()
+                })
+                .collect();
+            middle.iter().sum::<f64>() / middle.len() as f64
+        };
+        let before = divergence(sim.particles());
+        sim.step().expect("steps");
+        (before, divergence(sim.particles()))
+    }
+
+    /// One step's correction takes a long-wave divergence out: what it
+    /// leaves at 32 `l0` is 1 % on a lattice; at 8 `l0` 15 %, at 4 `l0`
+    /// half, the approximate projection's limit (docs/pressure.md, "What
+    /// one correction takes out").
+    #[test]
+    fn one_correction_removes_a_long_wave_divergence() {
+        let (before, after) = divergence_before_and_after_one_step(32.0);
+        // A/(λ/2π) · 2/π: the sine's mean |∂u/∂x|, which the operator reads.
+        let exact = 1e-3 * std::f64::consts::TAU / 0.32 * 2.0 / std::f64::consts::PI;
+        assert!(
+            (before / exact - 1.0).abs() < 0.1,
+            "{before} against {exact}"
+        );
+        assert!(after < 0.03 * before, "{after} of {before} left");
+        let (before, after) = divergence_before_and_after_one_step(8.0);
+        assert!(after < 0.25 * before, "{after} of {before} left at 8 l0");
+    }
 }
