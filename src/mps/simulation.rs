@@ -1301,6 +1301,12 @@ mod tests {
         for v in &mut particles.velocity {
             *v = DVec2::X;
         }
+        weightless(settings, particles)
+    }
+
+    /// `particles` of water (1000 kg/m³, no viscosity, no gravity) in the
+    /// domain [-1, 1]² m.
+    fn weightless(settings: SolverSettings, particles: Particles) -> Simulation {
         Simulation::new(SimulationSetup {
             fluid: FluidProperties {
                 density: 1000.0,
@@ -1427,21 +1433,7 @@ mod tests {
         for (v, x) in particles.velocity.iter_mut().zip(&particles.position) {
             *v = DVec2::new(1e-3 * (k * x.x + 0.3).sin(), 0.0);
         }
-        let mut sim = Simulation::new(SimulationSetup {
-            fluid: FluidProperties {
-                density: 1000.0,
-                kinematic_viscosity: 0.0,
-                gravity: DVec2::ZERO,
-            },
-            settings,
-            particles,
-            body: None,
-            domain: Aabb {
-                min: DVec2::splat(-1.0),
-                max: DVec2::splat(1.0),
-            },
-        })
-        .expect("simulation builds");
+        let mut sim = weightless(settings, particles);
         let c = sim.constants().number_density;
         // Mean |∇·u| over the particles at least 11 l0 from the surface.
         let divergence = |p: &Particles| {
