@@ -1398,6 +1398,11 @@ mod tests {
         let mut sim = drifting_block(settings);
         assert!(matches!(sim.step(), Err(SimError::Jump { .. })));
     }
+
+    /// Amplitude of the divergent test wave, m/s, and the block's spacing, m.
+    const WAVE_AMPLITUDE: f64 = 1e-3;
+    const BLOCK_L0: f64 = 0.01;
+
     /// Mean `|∇·u|` of `u_x = A sin(2πx/λ + 0.3)` over the middle of a
     /// 64 × 40 block of fluid (`l0` = 1 cm, no gravity, free surface all
     /// round) before and after one step of the wedge cases' divergence
@@ -1405,7 +1410,7 @@ mod tests {
     fn divergence_before_and_after_one_step(wavelength_in_l0: f64) -> (f64, f64) {
         use super::super::neighbours::grid_and_list_for_test;
         use super::super::settings::{PressureSource, SurfaceDetection};
-        let l0 = 0.01;
+        let l0 = BLOCK_L0;
         let settings = SolverSettings {
             l0,
             courant: 1.0,
@@ -1431,7 +1436,7 @@ mod tests {
         }
         let k = std::f64::consts::TAU / (wavelength_in_l0 * l0);
         for (v, x) in particles.velocity.iter_mut().zip(&particles.position) {
-            *v = DVec2::new(1e-3 * (k * x.x + 0.3).sin(), 0.0);
+            *v = DVec2::new(WAVE_AMPLITUDE * (k * x.x + 0.3).sin(), 0.0);
         }
         let mut sim = weightless(settings, particles);
         let c = sim.constants().number_density;
@@ -1468,7 +1473,8 @@ mod tests {
     fn one_correction_removes_a_long_wave_divergence() {
         let (before, after) = divergence_before_and_after_one_step(32.0);
         // A/(λ/2π) · 2/π: the sine's mean |∂u/∂x|, which the operator reads.
-        let exact = 1e-3 * std::f64::consts::TAU / 0.32 * 2.0 / std::f64::consts::PI;
+        let exact =
+            WAVE_AMPLITUDE * std::f64::consts::TAU / (32.0 * BLOCK_L0) * 2.0 / std::f64::consts::PI;
         assert!(
             (before / exact - 1.0).abs() < 0.1,
             "{before} against {exact}"
