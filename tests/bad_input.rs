@@ -211,6 +211,31 @@ fn unknown_pressure_scheme_names_the_key_and_the_choices() {
     );
     let e = error_of(BASE, &["solver.sound_speed=-3"]);
     assert!(e.contains("solver.sound_speed") && e.contains("0 ≤"), "{e}");
+    let e = error_of(BASE, &["solver.acoustic_damping_time=2"]);
+    assert!(
+        e.contains("solver.acoustic_damping_time") && e.contains("≤ 1"),
+        "{e}"
+    );
+    // Each valid alone, not together: nothing to damp, or no rate form.
+    let e = error_of(
+        BASE,
+        &["solver.acoustic_damping_time=1e-3", "solver.sound_speed=0"],
+    );
+    assert!(
+        e.contains("solver.acoustic_damping_time") && e.contains("solver.sound_speed > 0"),
+        "{e}"
+    );
+    let e = error_of(
+        BASE,
+        &[
+            "solver.acoustic_damping_time=1e-3",
+            "solver.pressure_source=\"density\"",
+        ],
+    );
+    assert!(
+        e.contains("solver.acoustic_damping_time") && e.contains("rate-form"),
+        "{e}"
+    );
 }
 
 #[test]

@@ -10,13 +10,19 @@ use std::path::Path;
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
-const CASE: [&str; 6] = [
+/// The drop at a coarse spacing, with an acoustic damping time, so that
+/// the equation of state's pressure the step carries besides the one the
+/// particles move with (`Particles::state_pressure`) must survive the
+/// checkpoint too.
+const CASE: [&str; 8] = [
     "--set",
     "solver.l0=0.02",
     "--until",
     "0.3",
     "--set",
     common::TWO_THREADS,
+    "--set",
+    "solver.acoustic_damping_time=5e-3",
 ];
 
 fn run_to_end(out: &Path, extra: &[&str]) {

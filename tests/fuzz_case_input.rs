@@ -16,7 +16,7 @@ const SHIPPED: [&str; 4] = [
 
 /// Keys the overrides aim at: every `[solver]`, `[wedge]` and tank key and
 /// some that do not exist.
-const KEYS: [&str; 26] = [
+const KEYS: [&str; 27] = [
     "solver.l0",
     "solver.courant",
     "solver.max_dt",
@@ -29,6 +29,7 @@ const KEYS: [&str; 26] = [
     "solver.body_face",
     "solver.mixed_source_weight",
     "solver.sound_speed",
+    "solver.acoustic_damping_time",
     "solver.ppe_tolerance",
     "solver.ppe_max_iterations",
     "solver.ppe_blocks",

@@ -1,6 +1,6 @@
 //! A bounded random-case solver fuzz: random wedges, drops, masses, time
-//! steps and pressure schemes (free-surface conditions and the body's face
-//! included) at a coarse l0, 150 steps each (drops of up
+//! steps and pressure schemes (free-surface conditions, the body's face and the acoustic
+//! damping included) at a coarse l0, 150 steps each (drops of up
 //! to 0.1 m, reaching the water at up to 6.3 m/s, so that each gets to
 //! the impact). Never a
 //! panic, never a hang: each case either steps, or stops with an error
@@ -26,6 +26,7 @@ fn overrides() -> impl Strategy<Value = Vec<String>> {
             any::<bool>(),
             prop_oneof![Just(1490.7), Just(20.0)],
             0usize..=4,
+            prop_oneof![Just(0.0), Just(1e-3), Just(5e-3)],
         ),
     )
         .prop_map(
@@ -33,8 +34,10 @@ fn overrides() -> impl Strategy<Value = Vec<String>> {
                 (deadrise, height, mass, speed),
                 (l0, courant),
                 (source, laplacian, surface, condition, face),
-                (ds, c, retries),
+                (ds, c, retries, damping),
             )| {
+                // The acoustic damping needs a rate-form source.
+                let damping = if source == "density" { 0.0 } else { damping };
                 vec![
                     format!("wedge.deadrise_deg={deadrise}"),
                     format!("wedge.drop_height={height}"),
@@ -53,6 +56,7 @@ fn overrides() -> impl Strategy<Value = Vec<String>> {
                     format!("solver.body_face=\"{face}\""),
                     format!("solver.dynamic_stabilization={ds}"),
                     format!("solver.sound_speed={c}"),
+                    format!("solver.acoustic_damping_time={damping}"),
                     format!("solver.max_retries={retries}"),
                     "wedge.probe_distances=[0.02]".to_string(),
                     "solver.threads=2".to_string(),

@@ -159,3 +159,66 @@ fn a_hydrostatic_start_does_not_ring_at_c_20() {
         "the zero start must ring for this check to mean anything: {swing:.2}"
     );
 }
+
+/// RMS of the bottom-centre pressure about its mean over 0.2-0.4 s, over
+/// `ρgH`, of the tank at c = 20 m/s started at zero pressure (so the column
+/// rings, see above), with the pure rate-form source (the mixed source at
+/// γ = 0), at `max_dt` and `solver.acoustic_damping_time` = `damping`.
+fn ring_down(max_dt: f64, damping: f64) -> f64 {
+    let case = CaseFile::load(
+        "cases/hydrostatic.toml".as_ref(),
+        &[
+            common::TWO_THREADS.to_string(),
+            "solver.sound_speed=20".to_string(),
+            "solver.mixed_source_weight=0".to_string(),
+            "fluid.initial_pressure=\"zero\"".to_string(),
+            "case.end_time=0.4".to_string(),
+            format!("solver.max_dt={max_dt:e}"),
+            format!("solver.acoustic_damping_time={damping:e}"),
+        ],
+    )
+    .expect("case loads");
+    let scale = case.fluid.density * case.fluid.gravity * case.fluid_blocks[0].y_max;
+    let mut run = Run::new(case, "cases/hydrostatic.toml").expect("scene builds");
+    while !run.finished() {
+        run.step().expect("step succeeds");
+    }
+    let history = run.history();
+    let column = history.column("p_bottom").expect("p_bottom probe");
+    let late: Vec<f64> = history
+        .rows
+        .iter()
+        .filter(|r| r[0] >= 0.2)
+        .map(|r| r[column] / scale)
+        .collect();
+    let mean = late.iter().sum::<f64>() / late.len() as f64;
+    (late.iter().map(|p| (p - mean).powi(2)).sum::<f64>() / late.len() as f64).sqrt()
+}
+
+/// The implicit step damps the column's ringing by about its own length
+/// per unit time, so at 0.25 ms the ringing outlives the one at 1 ms; an
+/// acoustic damping time of 1 ms adds a bulk viscosity `ρc²(T_d - Δt)`
+/// to the shorter step, and the ring-down is the 1 ms step's again.
+/// Measured (2026-12-22): 0.123 at 1 ms; at 0.25 ms 0.369 without, 0.133
+/// with. With the mixed source's density part as the cases have it
+/// (γ = 0.01), a spring on the particles' positions whose weight grows as
+/// the step shrinks, the damping does not reach the column's ringing:
+/// 0.210 at 1 ms, at 0.25 ms 0.522 without and 0.491 with (1 thread)
+/// (docs/pressure.md, "The water rings at a fine step").
+#[test]
+fn an_acoustic_damping_time_holds_the_ring_down_as_the_step_shrinks() {
+    let coarse = ring_down(1e-3, 1e-3);
+    let fine = ring_down(2.5e-4, 0.0);
+    let damped = ring_down(2.5e-4, 1e-3);
+    println!(
+        "ringing RMS over 0.2-0.4 s: 1 ms {coarse:.3}; 0.25 ms {fine:.3} without, {damped:.3} with T_d = 1 ms"
+    );
+    assert!(
+        fine > 2.0 * coarse,
+        "the finer step must ring longer for this check to mean anything: {fine:.3} vs {coarse:.3}"
+    );
+    assert!(
+        (damped / coarse - 1.0).abs() < 0.2,
+        "with T_d = 1 ms the 0.25 ms step rings down as the 1 ms step: {damped:.3} vs {coarse:.3}"
+    );
+}

@@ -658,6 +658,35 @@ impl CaseFile {
             Bound::AtMost(1e4),
         )?;
         v.range(
+            "solver.acoustic_damping_time",
+            s.acoustic_damping_time,
+            Bound::AtLeast(0.0),
+            Bound::AtMost(1.0),
+        )?;
+        if s.acoustic_damping_time > 0.0 {
+            let why = if s.sound_speed <= 0.0 {
+                Some(
+                    "needs solver.sound_speed > 0: incompressible water has no compression waves to damp",
+                )
+            } else if s.pressure_source == crate::mps::PressureSource::Density {
+                Some(
+                    "needs a rate-form solver.pressure_source (\"mixed\" or \"higher_order\"): the density source has no rate form to damp",
+                )
+            } else {
+                None
+            };
+            if let Some(why) = why {
+                return Err(CaseError::Geometry {
+                    file: file.into(),
+                    key: "solver.acoustic_damping_time".into(),
+                    message: format!(
+                        "{} s {why}; set it to 0 or change that key",
+                        fmt_num(s.acoustic_damping_time)
+                    ),
+                });
+            }
+        }
+        v.range(
             "solver.mixed_source_weight",
             s.mixed_source_weight,
             Bound::AtLeast(0.0),

@@ -85,6 +85,12 @@ pub struct Particles {
     /// Empty in checkpoints written before it existed.
     #[serde(default)]
     pub previous_solved_pressure: Vec<f64>,
+    /// The equation of state's pressure, Pa: `pressure` less its
+    /// bulk-viscous part, the memory of the next pressure equation, kept
+    /// only with `solver.acoustic_damping_time` (empty otherwise, and in
+    /// checkpoints written before it existed: then it starts as `pressure`).
+    #[serde(default)]
+    pub state_pressure: Vec<f64>,
     /// Particle number density at the last predicted positions, dimensionless.
     pub number_density: Vec<f64>,
     /// Boundary condition in the last pressure solve.
@@ -103,6 +109,7 @@ impl Particles {
             pressure,
             solved_pressure,
             previous_solved_pressure,
+            state_pressure,
             number_density,
             condition,
         } = other;
@@ -113,6 +120,7 @@ impl Particles {
         self.solved_pressure.clone_from(solved_pressure);
         self.previous_solved_pressure
             .clone_from(previous_solved_pressure);
+        self.state_pressure.clone_from(state_pressure);
         self.number_density.clone_from(number_density);
         self.condition.clone_from(condition);
     }
@@ -125,6 +133,9 @@ impl Particles {
         self.pressure.push(0.0);
         self.solved_pressure.push(0.0);
         self.previous_solved_pressure.push(0.0);
+        if !self.state_pressure.is_empty() {
+            self.state_pressure.push(0.0);
+        }
         self.number_density.push(0.0);
         self.condition.push(PressureCondition::Excluded);
     }
@@ -164,6 +175,11 @@ impl Particles {
         } else {
             self.previous_solved_pressure.clear();
         }
+        if self.state_pressure.len() == keep.len() {
+            retain(&mut self.state_pressure, &keep);
+        } else {
+            self.state_pressure.clear();
+        }
         retain(&mut self.number_density, &keep);
         retain(&mut self.condition, &keep);
     }
@@ -190,11 +206,13 @@ mod tests {
             p.push(kind, DVec2::new(k as f64, 0.0));
             p.pressure[k] = k as f64 * 10.0;
         }
+        p.state_pressure = p.pressure.iter().map(|x| x + 1.0).collect();
         p.remove(&[1, 3]);
         assert_eq!(p.len(), 4);
         let xs: Vec<f64> = p.position.iter().map(|x| x.x).collect();
         assert_eq!(xs, [0.0, 2.0, 4.0, 5.0]);
         assert_eq!(p.pressure, [0.0, 20.0, 40.0, 50.0]);
+        assert_eq!(p.state_pressure, [1.0, 21.0, 41.0, 51.0]);
         assert_eq!(p.count(ParticleKind::Fluid), 2);
         assert_eq!(p.velocity.len(), 4);
         assert_eq!(p.condition.len(), 4);

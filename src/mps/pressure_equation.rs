@@ -46,9 +46,10 @@ pub struct EquationInput<'a> {
     /// The warm start, Pa: the last solves' own pressures (extrapolated
     /// by the simulation).
     pub solved_pressure: &'a [f64],
-    /// The pressures the last step moved the particles with (`P^n`,
+    /// The equation of state's pressures after the last step (`P^n`,
     /// clamped where the settings clamp), Pa: the compressibility term's
-    /// memory for the rate-form sources.
+    /// memory for the rate-form sources. Without an acoustic damping time
+    /// they are the pressures the last step moved the particles with.
     pub previous_pressure: &'a [f64],
     /// Neighbours at the largest radius.
     pub neighbours: &'a NeighbourList,
@@ -247,19 +248,66 @@ pub fn source_term(i: usize, input: &EquationInput) -> f64 {
 ///   the pressure towards 0 every step instead of towards its last value.
 /// - The mixed source weighs the two by `1-γ` and `γ`.
 ///
+/// With an acoustic damping time `T_d > Δt` (rate-form sources only), the
+/// step adds a bulk viscosity `μ_b = ρc²τ`, `τ = T_d - Δt`
+/// ([`bulk_viscosity_time`]). The pressure the step solves for and moves
+/// the particles with is then `Π = P + μ_b D`, `D = -∇·u^{n+1}`, the sum of
+/// the equation of state's pressure `P` and the bulk-viscous stress; `P`
+/// itself still grows by `ρc²Δt D`, so `P^{n+1} = (τ P^n + Δt Π)/(Δt + τ)`
+/// ([`equation_of_state_pressure`]). Put into the rate form,
+/// `-∇·u^{n+1} = (Π - P^n)/(ρc²(Δt + τ))`: `k` becomes
+/// `k' = 1/(c² Δt (Δt + τ))`, with the memory `P^n` the equation of
+/// state's. The mixed source's density part aims at `n0 (1 + P^{n+1}/(ρc²))`,
+/// which adds `γ k P^{n+1} = γ k' (Π + (τ/Δt) P^n)`. So `s = k'` for both
+/// forms, `m = k'` for the higher-order source and
+/// `m = k' ((1-γ) - γ τ/Δt)` for the mixed one. At `τ = 0` these are the
+/// forms above, to the bit.
+///
 /// `c = 0` is incompressible.
 pub fn compressibility(settings: &SolverSettings, dt: f64) -> (f64, f64) {
     if settings.sound_speed <= 0.0 {
         return (0.0, 0.0);
     }
-    let k = 1.0 / (settings.sound_speed * dt).powi(2);
+    let tau = bulk_viscosity_time(settings, dt);
+    let k = if tau > 0.0 {
+        1.0 / (settings.sound_speed.powi(2) * dt * (dt + tau))
+    } else {
+        1.0 / (settings.sound_speed * dt).powi(2)
+    };
     match settings.pressure_source {
         PressureSource::Density => (settings.source_relaxation * k, 0.0),
         PressureSource::HigherOrder => (k, k),
         PressureSource::Mixed => {
             let gamma = settings.mixed_source_weight;
-            (k, (1.0 - gamma) * k)
+            if tau > 0.0 {
+                (k, k * ((1.0 - gamma) - gamma * tau / dt))
+            } else {
+                (k, (1.0 - gamma) * k)
+            }
         }
+    }
+}
+
+/// `τ = T_d - Δt` of the acoustic damping's bulk viscosity `ρc²τ`, s
+/// (see [`compressibility`]): 0 without a damping time, at or above it,
+/// without a sound speed, and for the density source, which has no rate
+/// form to damp (the case refuses that combination).
+pub fn bulk_viscosity_time(settings: &SolverSettings, dt: f64) -> f64 {
+    if settings.sound_speed <= 0.0 || settings.pressure_source == PressureSource::Density {
+        return 0.0;
+    }
+    (settings.acoustic_damping_time - dt).max(0.0)
+}
+
+/// The equation of state's pressure after a step that solved for `total`
+/// (`Π`, the pressure the particles moved with) from `last` (`P^n`):
+/// `(τ P^n + Δt Π)/(Δt + τ)`, which is `total` itself when `τ = 0` (see
+/// [`compressibility`]).
+pub fn equation_of_state_pressure(last: f64, total: f64, dt: f64, tau: f64) -> f64 {
+    if tau > 0.0 {
+        (tau * last + dt * total) / (dt + tau)
+    } else {
+        total
     }
 }
 
@@ -819,6 +867,55 @@ mod tests {
             ..SolverSettings::default()
         };
         assert_eq!(compressibility(&density, 1e-3), (0.2 * k, 0.0));
+    }
+
+    /// The acoustic damping: no change at or above the damping time (to
+    /// the bit), `k' = 1/(c² Δt T_d)` below it, and the solved pressure's
+    /// excess over the equation of state's is `ρc²τ` times the
+    /// compression rate the equation of state sees, a bulk viscosity.
+    #[test]
+    fn the_acoustic_damping_is_a_bulk_viscosity() {
+        let settings = |source, damping| SolverSettings {
+            pressure_source: source,
+            sound_speed: 20.0,
+            acoustic_damping_time: damping,
+            ..SolverSettings::default()
+        };
+        for source in [PressureSource::Mixed, PressureSource::HigherOrder] {
+            for dt in [1e-3, 2e-3] {
+                assert_eq!(
+                    compressibility(&settings(source, 1e-3), dt),
+                    compressibility(&settings(source, 0.0), dt),
+                    "{source:?} at {dt} s"
+                );
+                assert_eq!(bulk_viscosity_time(&settings(source, 1e-3), dt), 0.0);
+            }
+        }
+        let (dt, damping, c, gamma) = (1e-4, 1e-3, 20.0, 0.01);
+        let tau = damping - dt;
+        let k = 1.0 / (c * c * dt * damping);
+        let (s, m) = compressibility(&settings(PressureSource::Mixed, damping), dt);
+        assert!((s / k - 1.0).abs() < 1e-12, "{s} vs {k}");
+        let expected = k * ((1.0 - gamma) - gamma * tau / dt);
+        assert!((m / expected - 1.0).abs() < 1e-12, "{m} vs {expected}");
+        let (s, m) = compressibility(&settings(PressureSource::HigherOrder, damping), dt);
+        assert!((s / k - 1.0).abs() < 1e-12 && (m / k - 1.0).abs() < 1e-12);
+        // The density source has no rate form: nothing is added.
+        let density = settings(PressureSource::Density, damping);
+        assert_eq!(bulk_viscosity_time(&density, dt), 0.0);
+        assert_eq!(
+            compressibility(&density, dt),
+            compressibility(&settings(PressureSource::Density, 0.0), dt)
+        );
+        // Π - P^{n+1} = ρc²τ D with D = (P^{n+1} - P^n)/(ρc²Δt).
+        let rho = 1000.0;
+        let (last, total) = (1500.0, 4200.0);
+        let state = equation_of_state_pressure(last, total, dt, tau);
+        let rate = (state - last) / (rho * c * c * dt);
+        let viscous = rho * c * c * tau * rate;
+        assert!(((total - state) / viscous - 1.0).abs() < 1e-12);
+        assert!(last < state && state < total);
+        assert_eq!(equation_of_state_pressure(last, total, dt, 0.0), total);
     }
 
     /// The sound speed adds exactly `r/(c Δt)²` to every diagonal entry

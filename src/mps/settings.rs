@@ -135,6 +135,14 @@ pub struct SolverSettings {
     /// an artificial 20-30 m/s spreads a newly wetted particle's kick over
     /// `l0/c` (the wedge cases use 20).
     pub sound_speed: f64,
+    /// Acoustic damping time `T_d`, s: with an artificial sound speed, the
+    /// water's compression waves (the column's ringing, the wedge's bounce
+    /// on the soft water) are damped by the implicit step alone, and that
+    /// damping fades as the step shrinks. A step shorter than `T_d` adds a
+    /// bulk viscosity `ρc²(T_d - Δt)` (`pressure_equation::compressibility`),
+    /// so a finer step damps them as a step of `T_d` did. 0: off. Only with
+    /// a sound speed and a rate-form source (`mixed`, `higher_order`).
+    pub acoustic_damping_time: f64,
     /// Free-surface detection.
     pub surface_detection: SurfaceDetection,
     /// The pressure-equation condition of a free-surface particle.
@@ -235,6 +243,7 @@ impl Default for SolverSettings {
             source_relaxation: 0.2,
             laplacian: LaplacianModel::default(),
             sound_speed: 1490.7,
+            acoustic_damping_time: 0.0,
             surface_detection: SurfaceDetection::default(),
             surface_condition: SurfaceCondition::default(),
             surface_threshold: 0.97,

@@ -1040,6 +1040,14 @@ impl Simulation {
 
         // 4. Pressure Poisson equation.
         let t = Instant::now();
+        // With an acoustic damping time the memory is the equation of
+        // state's pressure, kept beside the one the particles move with
+        // (started as it where missing: at the first step, after a removal
+        // or from an older checkpoint).
+        let damped = s.acoustic_damping_time > 0.0;
+        if damped && p.state_pressure.len() != p.pressure.len() {
+            p.state_pressure.clone_from(&p.pressure);
+        }
         let input = EquationInput {
             positions: &p.position,
             velocities: &p.velocity,
@@ -1047,7 +1055,11 @@ impl Simulation {
             conditions: &p.condition,
             number_density: &p.number_density,
             solved_pressure: extrapolated_warm_start(p, &mut self.warm_start),
-            previous_pressure: &p.pressure,
+            previous_pressure: if damped {
+                &p.state_pressure
+            } else {
+                &p.pressure
+            },
             neighbours: &self.neighbours,
             segments,
             cell_order: self.grid.sorted(),
@@ -1112,6 +1124,21 @@ impl Simulation {
             &mut p.solved_pressure,
             &mut p.pressure,
         );
+        if damped {
+            let tau = pressure_equation::bulk_viscosity_time(&s, dt);
+            for ((state, &total), &u) in p
+                .state_pressure
+                .iter_mut()
+                .zip(&p.pressure)
+                .zip(&eq.unknown_of)
+            {
+                *state = if u == pressure_equation::NOT_UNKNOWN {
+                    0.0
+                } else {
+                    pressure_equation::equation_of_state_pressure(*state, total, dt, tau)
+                };
+            }
+        }
         projection::pressure_velocity_change(
             &p.kind,
             &p.condition,
