@@ -73,6 +73,8 @@ pub struct PanelState {
     pub body_face: BodyFace,
     /// Artificial sound speed, m/s (applies on reset).
     pub sound_speed: f64,
+    /// Acoustic damping time, s (applies on reset).
+    pub acoustic_damping_time: f64,
     /// The water's pressure at the start (applies on reset).
     pub initial_pressure: InitialPressure,
     /// Write VTK snapshots.
@@ -116,6 +118,7 @@ impl PanelState {
             surface_condition: SurfaceCondition::default(),
             body_face: BodyFace::default(),
             sound_speed: 0.0,
+            acoustic_damping_time: 0.0,
             initial_pressure: InitialPressure::Zero,
             vtk_enabled: false,
             vtk_interval: 0.01,
@@ -154,6 +157,7 @@ impl PanelState {
         self.surface_condition = case.solver.surface_condition;
         self.body_face = case.solver.body_face;
         self.sound_speed = case.solver.sound_speed;
+        self.acoustic_damping_time = case.solver.acoustic_damping_time;
         self.initial_pressure = case.fluid.initial_pressure;
     }
 
@@ -640,6 +644,22 @@ fn solver_section(ui: &mut egui::Ui, p: &mut PanelParams, state: &mut PanelState
                 "Artificial compressibility: the wedge cases use 20-40 m/s; water's \
                  1490 m/s makes the term vanish (docs/pressure.md)",
             );
+            let mut damping_ms = state.acoustic_damping_time * 1e3;
+            if ui
+                .add(
+                    egui::Slider::new(&mut damping_ms, 0.0..=10.0)
+                        .text("acoustic damping T_d [ms] (0: off; applies on reset)"),
+                )
+                .on_hover_text(
+                    "With a low sound speed the water rings; the implicit step damps \
+                     that less as the step shrinks. A step shorter than T_d adds the \
+                     damping back, so a finer step gives the same answer \
+                     (docs/pressure.md). Needs the mixed or higher-order source.",
+                )
+                .changed()
+            {
+                state.acoustic_damping_time = damping_ms * 1e-3;
+            }
             reset_choice(
                 ui,
                 "Start",
@@ -668,6 +688,7 @@ fn solver_section(ui: &mut egui::Ui, p: &mut PanelParams, state: &mut PanelState
                 case.solver.surface_condition = state.surface_condition;
                 case.solver.body_face = state.body_face;
                 case.solver.sound_speed = state.sound_speed;
+                case.solver.acoustic_damping_time = state.acoustic_damping_time;
                 case.fluid.initial_pressure = state.initial_pressure;
                 // The condition chosen here is the case's own from now on.
                 state.case_surface = None;
