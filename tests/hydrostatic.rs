@@ -106,20 +106,17 @@ fn hydrostatic_tank_settles_at_0_25_ms() {
     settles_to_rho_g_h(2.5e-4);
 }
 
-/// Bottom-centre pressure over `ρgH`, in 20 ms bins over the first 0.4 s,
-/// of the tank with the wedge cases' artificial sound speed (c = 20 m/s)
-/// and the given `[fluid] initial_pressure`.
-fn bottom_pressure_at_c_20(initial_pressure: &str) -> Vec<f64> {
-    let case = CaseFile::load(
-        "cases/hydrostatic.toml".as_ref(),
-        &[
-            common::TWO_THREADS.to_string(),
-            "solver.sound_speed=20".to_string(),
-            format!("fluid.initial_pressure=\"{initial_pressure}\""),
-            "case.end_time=0.4".to_string(),
-        ],
-    )
-    .expect("case loads");
+/// The bottom-centre pressure over `ρgH`, `(t, p)` at every recorded step
+/// after the start, over the first 0.4 s of the tank with the wedge cases'
+/// artificial sound speed (c = 20 m/s) and `overrides` besides.
+fn bottom_pressure_series_at_c_20(overrides: &[String]) -> Vec<(f64, f64)> {
+    let mut set = vec![
+        common::TWO_THREADS.to_string(),
+        "solver.sound_speed=20".to_string(),
+        "case.end_time=0.4".to_string(),
+    ];
+    set.extend_from_slice(overrides);
+    let case = CaseFile::load("cases/hydrostatic.toml".as_ref(), &set).expect("case loads");
     let scale = case.fluid.density * case.fluid.gravity * case.fluid_blocks[0].y_max;
     let mut run = Run::new(case, "cases/hydrostatic.toml").expect("scene builds");
     while !run.finished() {
@@ -127,10 +124,23 @@ fn bottom_pressure_at_c_20(initial_pressure: &str) -> Vec<f64> {
     }
     let history = run.history();
     let column = history.column("p_bottom").expect("p_bottom probe");
+    history
+        .rows
+        .iter()
+        .skip(1)
+        .map(|r| (r[0], r[column] / scale))
+        .collect()
+}
+
+/// Bottom-centre pressure over `ρgH`, in 20 ms bins over the first 0.4 s,
+/// of the tank at c = 20 m/s with the given `[fluid] initial_pressure`.
+fn bottom_pressure_at_c_20(initial_pressure: &str) -> Vec<f64> {
+    let series =
+        bottom_pressure_series_at_c_20(&[format!("fluid.initial_pressure=\"{initial_pressure}\"")]);
     let mut bins = vec![(0.0, 0usize); 20];
-    for r in history.rows.iter().skip(1) {
-        let k = ((r[0] / 0.02) as usize).min(19);
-        bins[k].0 += r[column] / scale;
+    for (t, p) in series {
+        let k = ((t / 0.02) as usize).min(19);
+        bins[k].0 += p;
         bins[k].1 += 1;
     }
     bins.iter().map(|(s, n)| s / *n as f64).collect()
@@ -165,32 +175,16 @@ fn a_hydrostatic_start_does_not_ring_at_c_20() {
 /// rings, see above), with the pure rate-form source (the mixed source at
 /// γ = 0), at `max_dt` and `solver.acoustic_damping_time` = `damping`.
 fn ring_down(max_dt: f64, damping: f64) -> f64 {
-    let case = CaseFile::load(
-        "cases/hydrostatic.toml".as_ref(),
-        &[
-            common::TWO_THREADS.to_string(),
-            "solver.sound_speed=20".to_string(),
-            "solver.mixed_source_weight=0".to_string(),
-            "fluid.initial_pressure=\"zero\"".to_string(),
-            "case.end_time=0.4".to_string(),
-            format!("solver.max_dt={max_dt:e}"),
-            format!("solver.acoustic_damping_time={damping:e}"),
-        ],
-    )
-    .expect("case loads");
-    let scale = case.fluid.density * case.fluid.gravity * case.fluid_blocks[0].y_max;
-    let mut run = Run::new(case, "cases/hydrostatic.toml").expect("scene builds");
-    while !run.finished() {
-        run.step().expect("step succeeds");
-    }
-    let history = run.history();
-    let column = history.column("p_bottom").expect("p_bottom probe");
-    let late: Vec<f64> = history
-        .rows
-        .iter()
-        .filter(|r| r[0] >= 0.2)
-        .map(|r| r[column] / scale)
-        .collect();
+    let late: Vec<f64> = bottom_pressure_series_at_c_20(&[
+        "solver.mixed_source_weight=0".to_string(),
+        "fluid.initial_pressure=\"zero\"".to_string(),
+        format!("solver.max_dt={max_dt:e}"),
+        format!("solver.acoustic_damping_time={damping:e}"),
+    ])
+    .into_iter()
+    .filter(|&(t, _)| t >= 0.2)
+    .map(|(_, p)| p)
+    .collect();
     let mean = late.iter().sum::<f64>() / late.len() as f64;
     (late.iter().map(|p| (p - mean).powi(2)).sum::<f64>() / late.len() as f64).sqrt()
 }
