@@ -653,8 +653,9 @@ fn solver_section(ui: &mut egui::Ui, p: &mut PanelParams, state: &mut PanelState
                 .on_hover_text(
                     "With a low sound speed the water rings; the implicit step damps \
                      that less as the step shrinks. A step shorter than T_d adds the \
-                     damping back, so a finer step gives the same answer \
-                     (docs/pressure.md). Needs the mixed or higher-order source.",
+                     damping back, so a finer step damps the ringing as a step of \
+                     T_d does (docs/pressure.md). Needs the mixed or higher-order \
+                     source.",
                 )
                 .changed()
             {

@@ -140,8 +140,10 @@ pub struct SolverSettings {
     /// on the soft water) are damped by the implicit step alone, and that
     /// damping fades as the step shrinks. A step shorter than `T_d` adds a
     /// bulk viscosity `ρc²(T_d - Δt)` (`pressure_equation::compressibility`),
-    /// so a finer step damps them as a step of `T_d` did. 0: off. Only with
-    /// a sound speed and a rate-form source (`mixed`, `higher_order`).
+    /// so a finer step damps them as a step of `T_d` did (the rate form's
+    /// damping; the mixed source's density part, a spring on the positions,
+    /// it does not reach: docs/pressure.md). 0: off. Only with a sound
+    /// speed and a rate-form source (`mixed`, `higher_order`).
     pub acoustic_damping_time: f64,
     /// Free-surface detection.
     pub surface_detection: SurfaceDetection,

@@ -1042,8 +1042,8 @@ impl Simulation {
         let t = Instant::now();
         // With an acoustic damping time the memory is the equation of
         // state's pressure, kept beside the one the particles move with
-        // (started as it where missing: at the first step, after a removal
-        // or from an older checkpoint).
+        // (copied from it where missing: at the first step, after a
+        // removal or from an older checkpoint).
         let damped = s.acoustic_damping_time > 0.0;
         if damped && p.state_pressure.len() != p.pressure.len() {
             p.state_pressure.clone_from(&p.pressure);
