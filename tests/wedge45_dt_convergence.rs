@@ -24,11 +24,17 @@
 //! 0.2 s agree within 17-27 % (2 ms means) and 6-12 % (10 ms means) across
 //! the three steps (docs/pressure.md). About a minute on 2 cores:
 //! `cargo test --release --test wedge45_dt_convergence -- --ignored --nocapture`.
+//!
+//! The test that runs in CI checks the part of the growth that is now
+//! understood: after the impact the c = 20 m/s water rings under the
+//! wedge, a finer step damps it less, and `solver.acoustic_damping_time`
+//! holds that damping at the 1 ms step's (at l0 = 20 mm, one start).
 
 mod common;
 
 use mps_lab::case::CaseFile;
 use mps_lab::run::Run;
+use mps_lab::signal::moving_mean;
 use mps_lab::validation::FineFigures;
 
 /// The drop to 0.3 s with `overrides`: its figures and `q` of its impact.
@@ -125,4 +131,69 @@ fn peaks_force_and_noise_converge_in_the_time_step() {
         }
     }
     assert!(failures.is_empty(), "{}", failures.join("\n"));
+}
+
+/// Each probe's largest 8 ms moving mean from 0.25 s to 0.5 s (after the
+/// spray root has passed P5), over `½ρV²` at impact, summed over P1..P5:
+/// the drop at l0 = 20 mm, tolerance 1e-3, with `overrides`.
+fn later_peaks(overrides: &[String]) -> f64 {
+    let mut set = vec![
+        common::TWO_THREADS.to_string(),
+        "case.end_time=0.5".to_string(),
+        "solver.l0=0.02".to_string(),
+        "solver.ppe_tolerance=1e-3".to_string(),
+    ];
+    set.extend_from_slice(overrides);
+    let case = CaseFile::load("cases/wedge45_drop.toml".as_ref(), &set).expect("case loads");
+    let rho = case.fluid.density;
+    let mut run = Run::new(case, "cases/wedge45_drop.toml").expect("scene builds");
+    while !run.finished() {
+        run.step().expect("step succeeds");
+    }
+    let w = run.summary("completed").wedge.expect("a wedge");
+    let speed = w.impact_velocity.expect("the keel reaches the water");
+    let q = 0.5 * rho * speed * speed;
+    let h = run.history();
+    let times: Vec<f64> = h.rows.iter().map(|r| r[0]).collect();
+    (1..=5)
+        .map(|k| {
+            let column = h.column(&format!("P{k}[")).expect("probe column");
+            let values: Vec<f64> = h.rows.iter().map(|r| r[column]).collect();
+            moving_mean(&times, &values, 8e-3)
+                .iter()
+                .zip(&times)
+                .filter(|&(_, &t)| t >= 0.25)
+                .map(|(m, _)| m / q)
+                .fold(f64::MIN, f64::max)
+        })
+        .sum()
+}
+
+/// After the impact the c = 20 m/s water rings under the wedge, and a
+/// finer step damps it less: the later peaks at 0.1 ms are far above the
+/// 1 ms step's. An acoustic damping time of 1 ms (the 1 ms step itself
+/// unchanged) takes that out. Measured on this start (2026-12-22): the
+/// sum of P1..P5's later peaks 20.9 q at 1 ms, 37.8 q (+81 %) at 0.1 ms,
+/// 17.6 q (-16 %) at 0.1 ms with `T_d` = 1 ms; over 25 starts each
+/// probe's mean is within -14..-1 % with it, +77..+92 % without
+/// (docs/pressure.md, "The water rings at a fine step"). About 20 s.
+#[test]
+fn an_acoustic_damping_time_takes_out_the_ringing_after_impact() {
+    let coarse = later_peaks(&["solver.max_dt=1e-3".to_string()]);
+    let fine = later_peaks(&["solver.max_dt=1e-4".to_string()]);
+    let damped = later_peaks(&[
+        "solver.max_dt=1e-4".to_string(),
+        "solver.acoustic_damping_time=1e-3".to_string(),
+    ]);
+    println!(
+        "later peaks, P1..P5 summed: 1 ms {coarse:.2} q; 0.1 ms {fine:.2} without, {damped:.2} with T_d = 1 ms"
+    );
+    assert!(
+        fine > 1.5 * coarse,
+        "without the damping the 0.1 ms step must ring for this check to mean anything: {fine:.2} vs {coarse:.2} q"
+    );
+    assert!(
+        (damped / coarse - 1.0).abs() < 0.25,
+        "with T_d = 1 ms the later peaks at 0.1 ms stay near the 1 ms step's: {damped:.2} vs {coarse:.2} q"
+    );
 }
