@@ -37,14 +37,10 @@ use mps_lab::run::Run;
 use mps_lab::signal::moving_mean;
 use mps_lab::validation::FineFigures;
 
-/// The drop to 0.3 s with `overrides`: its figures and `q` of its impact.
-fn run_drop(overrides: &[&str]) -> (FineFigures, f64) {
-    let mut set = vec![
-        common::TWO_THREADS.to_string(),
-        "case.end_time=0.3".to_string(),
-    ];
-    set.extend(overrides.iter().map(|s| s.to_string()));
-    let case = CaseFile::load("cases/wedge45_drop.toml".as_ref(), &set).expect("case loads");
+/// The default drop run to its end with `set`: the run, `q = ½ρV²` of
+/// its impact and the case's noise window.
+fn finished_drop(set: &[String]) -> (Run, f64, f64) {
+    let case = CaseFile::load("cases/wedge45_drop.toml".as_ref(), set).expect("case loads");
     let rho = case.fluid.density;
     let window = case.output.noise_window;
     let mut run = Run::new(case, "cases/wedge45_drop.toml").expect("scene builds");
@@ -53,8 +49,20 @@ fn run_drop(overrides: &[&str]) -> (FineFigures, f64) {
     }
     let w = run.summary("completed").wedge.expect("a wedge");
     let speed = w.impact_velocity.expect("the keel reaches the water");
-    let figures = FineFigures::from_record(run.history(), w.impact_time, Some(speed), window);
-    (figures, 0.5 * rho * speed * speed)
+    (run, 0.5 * rho * speed * speed, window)
+}
+
+/// The drop to 0.3 s with `overrides`: its figures and `q` of its impact.
+fn run_drop(overrides: &[&str]) -> (FineFigures, f64) {
+    let mut set = vec![
+        common::TWO_THREADS.to_string(),
+        "case.end_time=0.3".to_string(),
+    ];
+    set.extend(overrides.iter().map(|s| s.to_string()));
+    let (run, q, window) = finished_drop(&set);
+    let w = run.summary("completed").wedge.expect("a wedge");
+    let figures = FineFigures::from_record(run.history(), w.impact_time, w.impact_velocity, window);
+    (figures, q)
 }
 
 /// Largest over smallest, less 1.
@@ -144,15 +152,7 @@ fn later_peaks(overrides: &[String]) -> f64 {
         "solver.ppe_tolerance=1e-3".to_string(),
     ];
     set.extend_from_slice(overrides);
-    let case = CaseFile::load("cases/wedge45_drop.toml".as_ref(), &set).expect("case loads");
-    let rho = case.fluid.density;
-    let mut run = Run::new(case, "cases/wedge45_drop.toml").expect("scene builds");
-    while !run.finished() {
-        run.step().expect("step succeeds");
-    }
-    let w = run.summary("completed").wedge.expect("a wedge");
-    let speed = w.impact_velocity.expect("the keel reaches the water");
-    let q = 0.5 * rho * speed * speed;
+    let (run, q, _) = finished_drop(&set);
     let h = run.history();
     let times: Vec<f64> = h.rows.iter().map(|r| r[0]).collect();
     (1..=5)
