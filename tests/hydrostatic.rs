@@ -12,7 +12,7 @@ mod common;
 use mps_lab::case::CaseFile;
 use mps_lab::mps::ParticleKind;
 use mps_lab::run::Run;
-use mps_lab::validation::{hydrostatic_error, hydrostatic_rms};
+use mps_lab::validation::{hydrostatic_error, hydrostatic_rms, rms};
 
 /// Settles the tank at `max_dt` (s) and checks it; the measured figures
 /// for this case's schemes (mixed source, neighbour-distribution surface,
@@ -186,7 +186,7 @@ fn ring_down(max_dt: f64, damping: f64) -> f64 {
     .map(|(_, p)| p)
     .collect();
     let mean = late.iter().sum::<f64>() / late.len() as f64;
-    (late.iter().map(|p| (p - mean).powi(2)).sum::<f64>() / late.len() as f64).sqrt()
+    rms(late.iter().map(|p| p - mean))
 }
 
 /// The implicit step damps the column's ringing by about its own length

@@ -269,6 +269,7 @@ pub fn compressibility(settings: &SolverSettings, dt: f64) -> (f64, f64) {
         return (0.0, 0.0);
     }
     let tau = bulk_viscosity_time(settings, dt);
+    // The undamped form as it always was, so that τ = 0 keeps its bits.
     let k = if tau > 0.0 {
         1.0 / (settings.sound_speed.powi(2) * dt * (dt + tau))
     } else {
@@ -278,12 +279,9 @@ pub fn compressibility(settings: &SolverSettings, dt: f64) -> (f64, f64) {
         PressureSource::Density => (settings.source_relaxation * k, 0.0),
         PressureSource::HigherOrder => (k, k),
         PressureSource::Mixed => {
+            // At τ = 0 the memory is `(1-γ) k` exactly.
             let gamma = settings.mixed_source_weight;
-            if tau > 0.0 {
-                (k, k * ((1.0 - gamma) - gamma * tau / dt))
-            } else {
-                (k, (1.0 - gamma) * k)
-            }
+            (k, k * ((1.0 - gamma) - gamma * tau / dt))
         }
     }
 }
