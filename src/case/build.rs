@@ -358,7 +358,7 @@ mod tests {
         let mut grid = CellGrid::new(setup.domain, radius);
         grid.rebuild(positions);
         let mut list = NeighbourList::default();
-        grid.neighbour_list(positions, radius, &mut list);
+        grid.neighbour_list(radius, &mut list);
         let mut n = vec![0.0; positions.len()];
         number_density(positions, &list, radius, Segments::NONE, |_| true, &mut n);
         let depth = case.fluid_blocks[0].y_max;
@@ -382,7 +382,7 @@ mod tests {
         let thin = build_scene(&thin, "thin").expect("scene");
         let positions = &thin.setup.particles.position;
         grid.rebuild(positions);
-        grid.neighbour_list(positions, radius, &mut list);
+        grid.neighbour_list(radius, &mut list);
         let mut n = vec![0.0; positions.len()];
         number_density(positions, &list, radius, Segments::NONE, |_| true, &mut n);
         let holes = thin
@@ -424,7 +424,7 @@ mod tests {
         let mut grid = CellGrid::new(scene.setup.domain, constants.max_radius());
         grid.rebuild(positions);
         let mut list = NeighbourList::default();
-        grid.neighbour_list(positions, constants.max_radius(), &mut list);
+        grid.neighbour_list(constants.max_radius(), &mut list);
         let mut n = vec![0.0; positions.len()];
         number_density(positions, &list, radius, Segments::NONE, |_| true, &mut n);
         let n0 = constants.number_density.n0;

@@ -136,6 +136,12 @@ pub struct CellGrid {
     cell_start: Vec<usize>,
     sorted: Vec<u32>,
     cell_of: Vec<u32>,
+    /// The positions of the last rebuild in cell order (`sorted_positions[k]`
+    /// is particle `sorted[k]`'s): the search reads its candidates from
+    /// contiguous memory instead of gathering them from the particle order.
+    sorted_positions: Vec<DVec2>,
+    /// Where particle `i` lies in the cell order: `sorted[slot_of[i]] == i`.
+    slot_of: Vec<u32>,
 }
 
 impl CellGrid {
@@ -154,6 +160,8 @@ impl CellGrid {
             cell_start: vec![0; columns * rows + 1],
             sorted: Vec::new(),
             cell_of: Vec::new(),
+            sorted_positions: Vec::new(),
+            slot_of: Vec::new(),
         }
     }
 
@@ -198,8 +206,15 @@ impl CellGrid {
         let mut fill = self.cell_start.clone();
         self.sorted.clear();
         self.sorted.resize(positions.len(), 0);
+        self.sorted_positions.clear();
+        self.sorted_positions.resize(positions.len(), DVec2::ZERO);
+        self.slot_of.clear();
+        self.slot_of.resize(positions.len(), 0);
         for (i, &c) in self.cell_of.iter().enumerate() {
-            self.sorted[fill[c as usize]] = i as u32;
+            let slot = fill[c as usize];
+            self.sorted[slot] = i as u32;
+            self.sorted_positions[slot] = positions[i];
+            self.slot_of[i] = slot as u32;
             fill[c as usize] += 1;
         }
     }
@@ -211,53 +226,52 @@ impl CellGrid {
     }
 
     /// Appends to `out` every particle `j != i` within `radius` of
-    /// `positions[i]`, in cell order (that of [`Self::sorted`]).
+    /// particle `i`'s position at the last [`Self::rebuild`], in cell order
+    /// (that of [`Self::sorted`]).
     ///
     /// Branch-free: every candidate of the 3 × 3 cells is written, and the
     /// length advances only past those within the radius. About two in three
     /// candidates are rejected; in a disordered flow (a dam break, a splash)
     /// in no pattern the branch predictor learns, and a branch per candidate
     /// cost about 40 % of the neighbour search there. On a still lattice the
-    /// pattern repeats and both forms run alike (docs/benchmarks.md).
+    /// pattern repeats and both forms run alike (docs/benchmarks.md). The
+    /// candidates' positions (and reaches) are read in cell order, from
+    /// contiguous memory.
     ///
-    /// With `extra`, a pair `(i, j)` counts within `radius + max(extra_i,
-    /// extra_j)` instead (body segments reach half their length further
-    /// than their particle, [`super::operators::Segments`]).
+    /// With `extra` (in cell order, as [`Self::sorted`]), a pair `(i, j)`
+    /// counts within `radius + max(extra_i, extra_j)` instead (body
+    /// segments reach half their length further than their particle,
+    /// [`super::operators::Segments`]).
     #[inline]
-    fn push_near(
-        &self,
-        positions: &[DVec2],
-        i: usize,
-        radius: f64,
-        extra: Option<&[f64]>,
-        out: &mut Vec<u32>,
-    ) {
-        let p = positions[i];
+    fn push_near(&self, i: usize, radius: f64, extra: Option<&[f64]>, out: &mut Vec<u32>) {
+        let slot = self.slot_of[i] as usize;
+        let p = self.sorted_positions[slot];
         let r2 = radius * radius;
         let (line, along, per_line, lines) = self.cell_coords(p);
         let a0 = along.saturating_sub(1);
         let a1 = (along + 1).min(per_line - 1);
         for l in line.saturating_sub(1)..=(line + 1).min(lines - 1) {
             let first = l * per_line;
-            let candidates =
-                &self.sorted[self.cell_start[first + a0]..self.cell_start[first + a1 + 1]];
+            let range = self.cell_start[first + a0]..self.cell_start[first + a1 + 1];
+            let candidates = &self.sorted[range.clone()];
+            let at = &self.sorted_positions[range.clone()];
             let mut len = out.len();
             out.resize(len + candidates.len(), 0);
             let slots = &mut out[..];
             match extra {
                 None => {
-                    for &j in candidates {
+                    for (&j, &x) in candidates.iter().zip(at) {
                         slots[len] = j;
-                        let near = (positions[j as usize] - p).length_squared() < r2;
+                        let near = (x - p).length_squared() < r2;
                         len += usize::from(near & (j as usize != i));
                     }
                 }
                 Some(extra) => {
-                    let own = extra[i];
-                    for &j in candidates {
+                    let own = extra[slot];
+                    for ((&j, &x), &more) in candidates.iter().zip(at).zip(&extra[range]) {
                         slots[len] = j;
-                        let reach = radius + own.max(extra[j as usize]);
-                        let near = (positions[j as usize] - p).length_squared() < reach * reach;
+                        let reach = radius + own.max(more);
+                        let near = (x - p).length_squared() < reach * reach;
                         len += usize::from(near & (j as usize != i));
                     }
                 }
@@ -267,9 +281,10 @@ impl CellGrid {
     }
 
     /// Builds the CSR neighbour list of every particle within `radius` (m,
-    /// not above the cell size), in parallel, each row in cell order.
-    pub fn neighbour_list(&self, positions: &[DVec2], radius: f64, list: &mut NeighbourList) {
-        self.neighbour_list_of(positions, radius, None, |_| true, list);
+    /// not above the cell size) at the positions of the last
+    /// [`Self::rebuild`], in parallel, each row in cell order.
+    pub fn neighbour_list(&self, radius: f64, list: &mut NeighbourList) {
+        self.neighbour_list_of(radius, None, |_| true, list);
     }
 
     /// As [`Self::neighbour_list`], but rows of particles where `wanted(i)` is
@@ -279,7 +294,6 @@ impl CellGrid {
     /// exceed the cell size).
     pub fn neighbour_list_of(
         &self,
-        positions: &[DVec2],
         radius: f64,
         extra: Option<&[f64]>,
         wanted: impl Fn(usize) -> bool + Sync,
@@ -289,10 +303,12 @@ impl CellGrid {
             radius + extra.map_or(0.0, |e| e.iter().cloned().fold(0.0, f64::max))
                 <= self.cell_size * (1.0 + 1e-12)
         );
+        let extra: Option<Vec<f64>> =
+            extra.map(|e| self.sorted.iter().map(|&j| e[j as usize]).collect());
         // One distance pass.
-        list.fill_rows(positions.len(), 64, |i, indices| {
+        list.fill_rows(self.sorted.len(), 64, |i, indices| {
             if wanted(i) {
-                self.push_near(positions, i, radius, extra, indices);
+                self.push_near(i, radius, extra.as_deref(), indices);
             }
         });
     }
@@ -328,7 +344,7 @@ pub(crate) fn grid_and_list_for_test(
     );
     grid.rebuild(positions);
     let mut list = NeighbourList::default();
-    grid.neighbour_list(positions, radius, &mut list);
+    grid.neighbour_list(radius, &mut list);
     (grid, list)
 }
 
@@ -371,7 +387,7 @@ mod tests {
             rank[i as usize] = r;
         }
         let mut list = NeighbourList::default();
-        grid.neighbour_list(&positions, 0.1, &mut list);
+        grid.neighbour_list(0.1, &mut list);
         for i in 0..positions.len() {
             let ranks: Vec<usize> = list.of(i).iter().map(|&j| rank[j as usize]).collect();
             assert!(
@@ -392,7 +408,7 @@ mod tests {
         let mut grid = CellGrid::new(domain, radius);
         grid.rebuild(&positions);
         let mut list = NeighbourList::default();
-        grid.neighbour_list(&positions, radius, &mut list);
+        grid.neighbour_list(radius, &mut list);
         let oracle = brute_force_neighbours(&positions, radius);
         assert_eq!(list.len(), positions.len());
         let mut total = 0;
@@ -484,7 +500,7 @@ mod tests {
         let mut grid = CellGrid::new(domain, 4.0 * l0);
         grid.rebuild(&positions);
         let mut list = NeighbourList::default();
-        grid.neighbour_list(&positions, 2.1 * l0, &mut list);
+        grid.neighbour_list(2.1 * l0, &mut list);
         let oracle = brute_force_neighbours(&positions, 2.1 * l0);
         for (i, expected) in oracle.iter().enumerate() {
             assert_eq!(sorted(list.of(i)), *expected, "particle {i}");

@@ -565,7 +565,7 @@ mod tests {
         let mut grid = CellGrid::new(domain, radius + most);
         grid.rebuild(positions);
         let mut list = NeighbourList::default();
-        grid.neighbour_list_of(positions, radius, Some(extra), |_| true, &mut list);
+        grid.neighbour_list_of(radius, Some(extra), |_| true, &mut list);
         list
     }
 
@@ -642,7 +642,7 @@ mod tests {
         let mut grid = CellGrid::new(domain, radius);
         grid.rebuild(positions);
         let mut list = NeighbourList::default();
-        grid.neighbour_list(positions, radius, &mut list);
+        grid.neighbour_list(radius, &mut list);
         list
     }
 

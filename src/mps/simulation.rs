@@ -710,7 +710,6 @@ impl Simulation {
         let kinds = &self.particles.kind;
         let extra = (!self.segment_reach.is_empty()).then_some(self.segment_reach.as_slice());
         self.grid.neighbour_list_of(
-            &self.particles.position,
             self.constants.max_radius(),
             extra,
             |i| kinds[i].in_pressure_equation(),
