@@ -415,13 +415,12 @@ pub fn assemble(input: &EquationInput, max_blocks: usize, eq: &mut PressureEquat
         total += counts[old as usize];
         m.row_offsets.push(total);
     }
-    m.columns.clear();
+    // The fill below writes every entry (each row holds exactly the
+    // entries counted above), so last step's values may stay until then:
+    // zeroing the arrays first was a serial pass over the whole matrix.
     m.columns.resize(total, 0);
-    m.values.clear();
     m.values.resize(total, 0.0);
-    m.diagonal.clear();
     m.diagonal.resize(rows, 0);
-    eq.rhs.clear();
     eq.rhs.resize(rows, 0.0);
 
     let mut row_slices: Vec<(&mut [u32], &mut [f64])> = Vec::with_capacity(rows);
