@@ -234,7 +234,8 @@ impl CellGrid {
     /// candidates are rejected; in a disordered flow (a dam break, a splash)
     /// in no pattern the branch predictor learns, and a branch per candidate
     /// cost about 40 % of the neighbour search there. On a still lattice the
-    /// pattern repeats and both forms run alike (docs/benchmarks.md). The
+    /// pattern repeats; on the Xeon both forms ran alike there, on an AMD EPYC
+    /// the branchy one was 1.6× faster (docs/benchmarks.md). The
     /// candidates' positions (and reaches) are read in cell order, from
     /// contiguous memory.
     ///
