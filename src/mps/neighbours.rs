@@ -117,6 +117,10 @@ impl NeighbourList {
     }
 }
 
+/// Candidates tested per batch by [`CellGrid::push_near`] (a row of cells
+/// holds up to about 50 at the Laplacian's 4.0 l0).
+const BATCH: usize = 64;
+
 /// A uniform grid of square cells of side `cell_size` over a fixed domain;
 /// particles are bucketed by a counting sort, so the result does not depend on
 /// the thread count. Cells are numbered row by row, or column by column
@@ -229,15 +233,17 @@ impl CellGrid {
     /// particle `i`'s position at the last [`Self::rebuild`], in cell order
     /// (that of [`Self::sorted`]).
     ///
-    /// Branch-free: every candidate of the 3 × 3 cells is written, and the
-    /// length advances only past those within the radius. About two in three
-    /// candidates are rejected; in a disordered flow (a dam break, a splash)
-    /// in no pattern the branch predictor learns, and a branch per candidate
-    /// cost about 40 % of the neighbour search there. On a still lattice the
-    /// pattern repeats; on the Xeon both forms ran alike there, on an AMD EPYC
-    /// the branchy one was 1.6× faster (docs/benchmarks.md). The
-    /// candidates' positions (and reaches) are read in cell order, from
-    /// contiguous memory.
+    /// Branch-free, in two loops over each batch of candidates: the first
+    /// tests them all into flags, the second writes every candidate and
+    /// advances the row's length only past the flagged ones. About two in
+    /// three candidates are rejected; in a disordered flow (a dam break, a
+    /// splash) in no pattern the branch predictor learns, and a branch per
+    /// candidate cost about 40 % of the neighbour search there. Testing and
+    /// writing in one loop stalled instead on a still lattice on an AMD
+    /// EPYC, where each position's load waited on the store before it (1.8×
+    /// the branchy form's time there); the flags keep the loads clear of the
+    /// stores (docs/benchmarks.md). The candidates' positions (and reaches)
+    /// are read in cell order, from contiguous memory.
     ///
     /// With `extra` (in cell order, as [`Self::sorted`]), a pair `(i, j)`
     /// counts within `radius + max(extra_i, extra_j)` instead (body
@@ -259,22 +265,28 @@ impl CellGrid {
             let mut len = out.len();
             out.resize(len + candidates.len(), 0);
             let slots = &mut out[..];
-            match extra {
-                None => {
-                    for (&j, &x) in candidates.iter().zip(at) {
-                        slots[len] = j;
-                        let near = (x - p).length_squared() < r2;
-                        len += usize::from(near & (j as usize != i));
+            let mut flags = [0usize; BATCH];
+            for (b, (js, xs)) in candidates.chunks(BATCH).zip(at.chunks(BATCH)).enumerate() {
+                match extra {
+                    None => {
+                        for ((f, &j), &x) in flags.iter_mut().zip(js).zip(xs) {
+                            *f = usize::from(((x - p).length_squared() < r2) & (j as usize != i));
+                        }
+                    }
+                    Some(extra) => {
+                        let own = extra[slot];
+                        let more = &extra[range.start + b * BATCH..];
+                        for (((f, &j), &x), &m) in flags.iter_mut().zip(js).zip(xs).zip(more) {
+                            let reach = radius + own.max(m);
+                            *f = usize::from(
+                                ((x - p).length_squared() < reach * reach) & (j as usize != i),
+                            );
+                        }
                     }
                 }
-                Some(extra) => {
-                    let own = extra[slot];
-                    for ((&j, &x), &more) in candidates.iter().zip(at).zip(&extra[range]) {
-                        slots[len] = j;
-                        let reach = radius + own.max(more);
-                        let near = (x - p).length_squared() < reach * reach;
-                        len += usize::from(near & (j as usize != i));
-                    }
+                for (&j, &f) in js.iter().zip(&flags) {
+                    slots[len] = j;
+                    len += f;
                 }
             }
             out.truncate(len);
@@ -398,29 +410,68 @@ mod tests {
         }
     }
 
+    /// The search with reaches (a body's segment particles reach further),
+    /// dense enough that a row of cells holds several batches.
     #[test]
-    fn grid_search_equals_brute_force() {
-        let positions = cloud(3000, 1.0);
-        let radius = 0.04;
+    fn grid_search_with_reaches_equals_brute_force() {
+        let positions = cloud(2000, 1.0);
+        let radius = 0.1;
+        let extra: Vec<f64> = (0..positions.len())
+            .map(|i| if i % 7 == 0 { 0.05 } else { 0.0 })
+            .collect();
         let domain = Aabb {
             min: DVec2::ZERO,
             max: DVec2::splat(1.0),
         };
-        let mut grid = CellGrid::new(domain, radius);
+        let mut grid = CellGrid::new(domain, radius + 0.05);
         grid.rebuild(&positions);
         let mut list = NeighbourList::default();
-        grid.neighbour_list(radius, &mut list);
-        let oracle = brute_force_neighbours(&positions, radius);
-        assert_eq!(list.len(), positions.len());
-        let mut total = 0;
-        for (i, expected) in oracle.iter().enumerate() {
-            assert_eq!(sorted(list.of(i)), *expected, "particle {i}");
-            total += expected.len();
+        grid.neighbour_list_of(radius, Some(&extra), |_| true, &mut list);
+        let mut reaching = 0;
+        for (i, &p) in positions.iter().enumerate() {
+            let expected: Vec<u32> = (0..positions.len())
+                .filter(|&j| {
+                    let reach = radius + extra[i].max(extra[j]);
+                    j != i && (positions[j] - p).length_squared() < reach * reach
+                })
+                .map(|j| j as u32)
+                .collect();
+            reaching += usize::from(!expected.is_empty() && extra[i] > 0.0);
+            assert_eq!(sorted(list.of(i)), expected, "particle {i}");
         }
-        assert!(
-            total > 10 * positions.len(),
-            "the test cloud must have neighbours"
-        );
+        assert!(reaching > 100, "the test must have reaching particles");
+    }
+
+    #[test]
+    fn grid_search_equals_brute_force() {
+        // At 0.2 a row of cells holds about 360 candidates: several of the
+        // search's batches.
+        for radius in [0.04, 0.2] {
+            let positions = cloud(3000, 1.0);
+            let domain = Aabb {
+                min: DVec2::ZERO,
+                max: DVec2::splat(1.0),
+            };
+            let mut grid = CellGrid::new(domain, radius);
+            grid.rebuild(&positions);
+            let mut list = NeighbourList::default();
+            grid.neighbour_list(radius, &mut list);
+            let oracle = brute_force_neighbours(&positions, radius);
+            assert_eq!(list.len(), positions.len());
+            let mut total = 0;
+            for (i, expected) in oracle.iter().enumerate() {
+                assert_eq!(
+                    sorted(list.of(i)),
+                    *expected,
+                    "particle {i} at radius {radius}"
+                );
+                total += expected.len();
+            }
+            assert!(
+                total > 10 * positions.len(),
+                "the test cloud must have neighbours"
+            );
+        }
     }
 
     /// A cloud, its list within 0.06 and that list cut to 0.03 (the
