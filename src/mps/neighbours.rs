@@ -427,7 +427,8 @@ mod tests {
         grid.rebuild(&positions);
         let mut list = NeighbourList::default();
         grid.neighbour_list_of(radius, Some(&extra), |_| true, &mut list);
-        let mut reaching = 0;
+        // Pairs only a reach admits: beyond `radius`.
+        let mut reached = 0;
         for (i, &p) in positions.iter().enumerate() {
             let expected: Vec<u32> = (0..positions.len())
                 .filter(|&j| {
@@ -436,10 +437,16 @@ mod tests {
                 })
                 .map(|j| j as u32)
                 .collect();
-            reaching += usize::from(!expected.is_empty() && extra[i] > 0.0);
+            reached += expected
+                .iter()
+                .filter(|&&j| (positions[j as usize] - p).length() >= radius)
+                .count();
             assert_eq!(sorted(list.of(i)), expected, "particle {i}");
         }
-        assert!(reaching > 100, "the test must have reaching particles");
+        assert!(
+            reached > 100,
+            "the test must have pairs only a reach admits"
+        );
     }
 
     #[test]
