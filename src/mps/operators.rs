@@ -384,18 +384,73 @@ pub fn laplacian_at(
 /// `w = r_e/r - 1`, that is `3 r_e/(n0 r³)`, for `0 < r < r_e` (m⁻²).
 #[inline]
 pub fn higher_order_laplacian_coefficient(distance: f64, constants: &LatticeConstants) -> f64 {
-    if distance > 0.0 && distance < constants.radius {
-        3.0 * constants.radius / (constants.n0 * distance * distance * distance)
-    } else {
-        0.0
-    }
+    HigherOrderCoefficient::new(constants).at(distance)
 }
 
 /// Coefficient `a_ij` of `(φ_j - φ_i)` in the standard Laplacian (Eq. 10):
 /// `(2d/(λ n0)) w(r)` (m⁻²).
 #[inline]
 pub fn standard_laplacian_coefficient(distance: f64, constants: &LatticeConstants) -> f64 {
-    2.0 * DIMENSION / (constants.lambda * constants.n0) * weight(distance, constants.radius)
+    StandardCoefficient::new(constants).at(distance)
+}
+
+/// [`standard_laplacian_coefficient`] with its constant factor worked out
+/// once, for a loop over many pairs (the same arithmetic, so the same bits).
+#[derive(Clone, Copy, Debug)]
+pub struct StandardCoefficient {
+    /// `2d/(λ n0)`, m⁻².
+    scale: f64,
+    /// `r_e`, m.
+    radius: f64,
+}
+
+impl StandardCoefficient {
+    /// The factors of one radius.
+    pub fn new(constants: &LatticeConstants) -> Self {
+        Self {
+            scale: 2.0 * DIMENSION / (constants.lambda * constants.n0),
+            radius: constants.radius,
+        }
+    }
+
+    /// `a_ij` at `distance` (m), m⁻².
+    #[inline(always)]
+    pub fn at(&self, distance: f64) -> f64 {
+        self.scale * weight(distance, self.radius)
+    }
+}
+
+/// [`higher_order_laplacian_coefficient`] with its constant factor worked
+/// out once (the same arithmetic, so the same bits).
+#[derive(Clone, Copy, Debug)]
+pub struct HigherOrderCoefficient {
+    /// `3 r_e`, m.
+    numerator: f64,
+    /// `n0`.
+    n0: f64,
+    /// `r_e`, m.
+    radius: f64,
+}
+
+impl HigherOrderCoefficient {
+    /// The factors of one radius.
+    pub fn new(constants: &LatticeConstants) -> Self {
+        Self {
+            numerator: 3.0 * constants.radius,
+            n0: constants.n0,
+            radius: constants.radius,
+        }
+    }
+
+    /// `a_ij` at `distance` (m), m⁻².
+    #[inline(always)]
+    pub fn at(&self, distance: f64) -> f64 {
+        if distance > 0.0 && distance < self.radius {
+            self.numerator / (self.n0 * distance * distance * distance)
+        } else {
+            0.0
+        }
+    }
 }
 
 /// Rate of change of the number density and the velocity divergence of one

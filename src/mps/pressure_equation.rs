@@ -19,8 +19,8 @@ use super::kernel::KernelConstants;
 use super::kernel::weight;
 use super::neighbours::NeighbourList;
 use super::operators::{
-    Reach, Segments, density_rate_and_divergence, higher_order_laplacian_coefficient, pair_mean,
-    standard_laplacian_coefficient,
+    HigherOrderCoefficient, Reach, Segments, StandardCoefficient, density_rate_and_divergence,
+    higher_order_laplacian_coefficient, pair_mean, standard_laplacian_coefficient,
 };
 use super::particles::{ParticleKind, PressureCondition};
 use super::ppe::{BlockOrder, SparseSymmetric};
@@ -149,23 +149,6 @@ pub fn laplacian_coefficient(model: LaplacianModel, distance: f64, c: &KernelCon
     match model {
         LaplacianModel::Standard => standard_laplacian_coefficient(distance, &c.laplacian),
         LaplacianModel::HigherOrder => higher_order_laplacian_coefficient(distance, &c.laplacian),
-    }
-}
-
-/// `a_ij` of a pair at `r_ij` within reach of `how`: the point pair's
-/// (`r2` is `|r_ij|²`), or its mean over the body segment ([`Segments`]);
-/// the same from either row, so the matrix stays symmetric.
-#[inline(always)]
-fn pair_coefficient(
-    r_ij: DVec2,
-    r2: f64,
-    how: Reach,
-    model: LaplacianModel,
-    c: &KernelConstants,
-) -> f64 {
-    match how {
-        Reach::Segment(a) => segment_coefficient(r_ij, a, model, c),
-        _ => laplacian_coefficient(model, r2.sqrt(), c),
     }
 }
 
@@ -316,7 +299,6 @@ pub fn equation_of_state_pressure(last: f64, total: f64, dt: f64, tau: f64) -> f
 pub fn assemble(input: &EquationInput, max_blocks: usize, eq: &mut PressureEquation) {
     let n = input.positions.len();
     let conditions = input.conditions;
-    let kinds = input.kinds;
     let positions = input.positions;
     let list = input.neighbours;
     let model = input.settings.laplacian;
@@ -433,82 +415,39 @@ pub fn assemble(input: &EquationInput, max_blocks: usize, eq: &mut PressureEquat
         cols_rest = ct;
         vals_rest = vt;
     }
-    row_slices
-        .into_par_iter()
-        .zip(m.diagonal.par_iter_mut())
-        .zip(eq.rhs.par_iter_mut())
-        .zip(row_particles.par_iter())
-        .for_each(|((((cols, vals), diag_pos), b), &i)| {
-            let i = i as usize;
-            let row = unknown_of[i];
-            let xi = positions[i];
-            let mut diag = diagonal_shift;
-            let mut k = 0;
-            let mut diag_placed = false;
-            let mut place = |col: u32, value: f64, k: &mut usize| {
-                if !diag_placed && col > row {
-                    *diag_pos = *k;
-                    cols[*k] = row;
-                    *k += 1;
-                    diag_placed = true;
-                }
-                cols[*k] = col;
-                vals[*k] = value;
-                *k += 1;
-            };
-            // Columns ascend in block order when the block-interior ones
-            // (in cell order) come before the separator ones.
-            let mut separators = false;
-            for &j in list.of(i) {
-                let ju = j as usize;
-                if !kinds[ju].in_pressure_equation() {
-                    continue;
-                }
-                let r = positions[ju] - xi;
-                let r2 = r.length_squared();
-                let a = match reach(i, ju, r2) {
-                    Reach::Beyond => continue,
-                    how => pair_coefficient(r, r2, how, model, constants),
-                };
-                diag += a;
-                let col = unknown_of[ju];
-                if col != NOT_UNKNOWN {
-                    if order.is_separator(col) {
-                        separators = true;
-                    } else {
-                        place(col, -a, &mut k);
-                    }
-                }
-            }
-            if separators {
-                for &j in list.of(i) {
-                    let col = unknown_of[j as usize];
-                    if col == NOT_UNKNOWN || !order.is_separator(col) {
-                        continue;
-                    }
-                    let r = positions[j as usize] - xi;
-                    let r2 = r.length_squared();
-                    let how = reach(i, j as usize, r2);
-                    if how != Reach::Beyond {
-                        place(col, -pair_coefficient(r, r2, how, model, constants), &mut k);
-                    }
-                }
-            }
-            if let Some(air) = &air
-                && conditions[i] == PressureCondition::FreeSurface
-            {
-                diag += air.coefficient(
-                    input.settings.surface_threshold_for(kinds[i]),
-                    input.number_density[i] / constants.number_density.n0,
-                );
-            }
-            if !diag_placed {
-                *diag_pos = k;
-                cols[k] = row;
-            }
-            vals[*diag_pos] = diag;
-            *b = -source_term(i, input) + memory * input.previous_pressure[i];
-        });
+    let fill = Fill {
+        input,
+        unknown_of,
+        order,
+        air: air.as_ref(),
+        diagonal_shift,
+        memory,
+        reach: &reach,
+    };
+    // The model is chosen once, outside the pair loop: with the match
+    // inside, the compiler evaluated both models' divisions for every pair.
+    match model {
+        LaplacianModel::Standard => {
+            let point = StandardCoefficient::new(&constants.laplacian);
+            fill.rows(
+                |d| point.at(d),
+                row_slices,
+                &mut m.diagonal,
+                &mut eq.rhs,
+                &row_particles,
+            );
+        }
+        LaplacianModel::HigherOrder => {
+            let point = HigherOrderCoefficient::new(&constants.laplacian);
+            fill.rows(
+                |d| point.at(d),
+                row_slices,
+                &mut m.diagonal,
+                &mut eq.rhs,
+                &row_particles,
+            );
+        }
+    }
     // Convert each row's local diagonal position into a global one.
     for (r, d) in m.diagonal.iter_mut().enumerate() {
         *d += m.row_offsets[r];
@@ -522,6 +461,129 @@ pub fn assemble(input: &EquationInput, max_blocks: usize, eq: &mut PressureEquat
             .iter()
             .map(|&i| input.solved_pressure[i as usize]),
     );
+}
+
+/// What the matrix fill reads besides the rows it writes ([`assemble`]).
+struct Fill<'a, R> {
+    input: &'a EquationInput<'a>,
+    unknown_of: &'a [u32],
+    order: &'a BlockOrder,
+    air: Option<&'a SurfaceAir>,
+    diagonal_shift: f64,
+    memory: f64,
+    /// Whether, and how, a pair at `r_ij` (squared distance given) enters.
+    reach: &'a R,
+}
+
+impl<R: Fn(usize, usize, f64) -> Reach + Sync> Fill<'_, R> {
+    /// Fills each row's columns, values, diagonal position and right-hand
+    /// side, rows in parallel; `point(r)` is a point pair's `a_ij` at
+    /// distance `r`.
+    fn rows(
+        &self,
+        point: impl Fn(f64) -> f64 + Sync,
+        row_slices: Vec<(&mut [u32], &mut [f64])>,
+        diagonal: &mut [usize],
+        rhs: &mut [f64],
+        row_particles: &[u32],
+    ) {
+        let Self {
+            input,
+            unknown_of,
+            order,
+            air,
+            diagonal_shift,
+            memory,
+            reach,
+        } = *self;
+        let (positions, kinds, conditions, list) = (
+            input.positions,
+            input.kinds,
+            input.conditions,
+            input.neighbours,
+        );
+        let (model, constants) = (input.settings.laplacian, input.constants);
+        let pair = |r: DVec2, r2: f64, how: Reach| match how {
+            Reach::Segment(a) => segment_coefficient(r, a, model, constants),
+            _ => point(r2.sqrt()),
+        };
+        row_slices
+            .into_par_iter()
+            .zip(diagonal.par_iter_mut())
+            .zip(rhs.par_iter_mut())
+            .zip(row_particles.par_iter())
+            .for_each(|((((cols, vals), diag_pos), b), &i)| {
+                let i = i as usize;
+                let row = unknown_of[i];
+                let xi = positions[i];
+                let mut diag = diagonal_shift;
+                let mut k = 0;
+                let mut diag_placed = false;
+                let mut place = |col: u32, value: f64, k: &mut usize| {
+                    if !diag_placed && col > row {
+                        *diag_pos = *k;
+                        cols[*k] = row;
+                        *k += 1;
+                        diag_placed = true;
+                    }
+                    cols[*k] = col;
+                    vals[*k] = value;
+                    *k += 1;
+                };
+                // Columns ascend in block order when the block-interior ones
+                // (in cell order) come before the separator ones.
+                let mut separators = false;
+                for &j in list.of(i) {
+                    let ju = j as usize;
+                    if !kinds[ju].in_pressure_equation() {
+                        continue;
+                    }
+                    let r = positions[ju] - xi;
+                    let r2 = r.length_squared();
+                    let a = match reach(i, ju, r2) {
+                        Reach::Beyond => continue,
+                        how => pair(r, r2, how),
+                    };
+                    diag += a;
+                    let col = unknown_of[ju];
+                    if col != NOT_UNKNOWN {
+                        if order.is_separator(col) {
+                            separators = true;
+                        } else {
+                            place(col, -a, &mut k);
+                        }
+                    }
+                }
+                if separators {
+                    for &j in list.of(i) {
+                        let col = unknown_of[j as usize];
+                        if col == NOT_UNKNOWN || !order.is_separator(col) {
+                            continue;
+                        }
+                        let r = positions[j as usize] - xi;
+                        let r2 = r.length_squared();
+                        let how = reach(i, j as usize, r2);
+                        if how != Reach::Beyond {
+                            place(col, -pair(r, r2, how), &mut k);
+                        }
+                    }
+                }
+                if let Some(air) = &air
+                    && conditions[i] == PressureCondition::FreeSurface
+                {
+                    diag += air.coefficient(
+                        input.settings.surface_threshold_for(kinds[i]),
+                        input.number_density[i] / constants.number_density.n0,
+                    );
+                }
+                if !diag_placed {
+                    *diag_pos = k;
+                    cols[k] = row;
+                }
+                vals[*diag_pos] = diag;
+                *b = -source_term(i, input) + memory * input.previous_pressure[i];
+            });
+    }
 }
 
 #[cfg(test)]
