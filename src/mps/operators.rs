@@ -462,6 +462,9 @@ impl HigherOrderCoefficient {
 ///   divergence model, Eq. 8's form), 1/s.
 ///
 /// Pairs with a body segment take its mean of both terms ([`Segments`]).
+/// Inlined, so that a caller that takes one of the two (each source takes
+/// one) does not pay the other's division per pair.
+#[inline(always)]
 pub fn density_rate_and_divergence(
     i: usize,
     positions: &[DVec2],
