@@ -426,26 +426,20 @@ pub fn assemble(input: &EquationInput, max_blocks: usize, eq: &mut PressureEquat
     };
     // The model is chosen once, outside the pair loop: with the match
     // inside, the compiler evaluated both models' divisions for every pair.
+    let rows = (
+        row_slices,
+        &mut m.diagonal[..],
+        &mut eq.rhs[..],
+        &row_particles[..],
+    );
     match model {
         LaplacianModel::Standard => {
             let point = StandardCoefficient::new(&constants.laplacian);
-            fill.rows(
-                |d| point.at(d),
-                row_slices,
-                &mut m.diagonal,
-                &mut eq.rhs,
-                &row_particles,
-            );
+            fill.rows(|d| point.at(d), rows);
         }
         LaplacianModel::HigherOrder => {
             let point = HigherOrderCoefficient::new(&constants.laplacian);
-            fill.rows(
-                |d| point.at(d),
-                row_slices,
-                &mut m.diagonal,
-                &mut eq.rhs,
-                &row_particles,
-            );
+            fill.rows(|d| point.at(d), rows);
         }
     }
     // Convert each row's local diagonal position into a global one.
@@ -463,6 +457,15 @@ pub fn assemble(input: &EquationInput, max_blocks: usize, eq: &mut PressureEquat
     );
 }
 
+/// What the matrix fill writes, row by row: each row's columns and values,
+/// its diagonal's position, its right-hand side, and the particle it is.
+type FillRows<'a> = (
+    Vec<(&'a mut [u32], &'a mut [f64])>,
+    &'a mut [usize],
+    &'a mut [f64],
+    &'a [u32],
+);
+
 /// What the matrix fill reads besides the rows it writes ([`assemble`]).
 struct Fill<'a, R> {
     input: &'a EquationInput<'a>,
@@ -476,17 +479,10 @@ struct Fill<'a, R> {
 }
 
 impl<R: Fn(usize, usize, f64) -> Reach + Sync> Fill<'_, R> {
-    /// Fills each row's columns, values, diagonal position and right-hand
-    /// side, rows in parallel; `point(r)` is a point pair's `a_ij` at
+    /// Fills `rows` in parallel; `point(r)` is a point pair's `a_ij` at
     /// distance `r`.
-    fn rows(
-        &self,
-        point: impl Fn(f64) -> f64 + Sync,
-        row_slices: Vec<(&mut [u32], &mut [f64])>,
-        diagonal: &mut [usize],
-        rhs: &mut [f64],
-        row_particles: &[u32],
-    ) {
+    fn rows(&self, point: impl Fn(f64) -> f64 + Sync, rows: FillRows<'_>) {
+        let (row_slices, diagonal, rhs, row_particles) = rows;
         let Self {
             input,
             unknown_of,
@@ -503,6 +499,9 @@ impl<R: Fn(usize, usize, f64) -> Reach + Sync> Fill<'_, R> {
             input.neighbours,
         );
         let (model, constants) = (input.settings.laplacian, input.constants);
+        // `a_ij` of a pair within reach (`r2` is `|r_ij|²`): the point
+        // pair's, or its mean over the body segment ([`Segments`]); the
+        // same from either row, so the matrix stays symmetric.
         let pair = |r: DVec2, r2: f64, how: Reach| match how {
             Reach::Segment(a) => segment_coefficient(r, a, model, constants),
             _ => point(r2.sqrt()),
