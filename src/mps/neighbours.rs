@@ -257,6 +257,7 @@ impl CellGrid {
         let (line, along, per_line, lines) = self.cell_coords(p);
         let a0 = along.saturating_sub(1);
         let a1 = (along + 1).min(per_line - 1);
+        let own = extra.map_or(0.0, |e| e[slot]);
         for l in line.saturating_sub(1)..=(line + 1).min(lines - 1) {
             let first = l * per_line;
             let range = self.cell_start[first + a0]..self.cell_start[first + a1 + 1];
@@ -274,7 +275,6 @@ impl CellGrid {
                         }
                     }
                     Some(extra) => {
-                        let own = extra[slot];
                         let more = &extra[range.start + b * BATCH..];
                         for (((f, &j), &x), &m) in flags.iter_mut().zip(js).zip(xs).zip(more) {
                             let reach = radius + own.max(m);

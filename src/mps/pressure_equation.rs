@@ -155,10 +155,8 @@ pub fn laplacian_coefficient(model: LaplacianModel, distance: f64, c: &KernelCon
 /// The segment's mean of `a_ij` (out of line: few pairs take it, and the
 /// point pairs' loop stays tight).
 #[inline(never)]
-fn segment_coefficient(r_ij: DVec2, a: DVec2, model: LaplacianModel, c: &KernelConstants) -> f64 {
-    pair_mean(r_ij, Some(a), c.laplacian.radius, |r| {
-        [laplacian_coefficient(model, r.length(), c)]
-    })[0]
+fn segment_coefficient(r_ij: DVec2, a: DVec2, radius: f64, point: impl Fn(f64) -> f64) -> f64 {
+    pair_mean(r_ij, Some(a), radius, |r| [point(r.length())])[0]
 }
 
 /// The source `b_i` of `<∇²P>_i = b_i` for particle `i` (Pa/m²), by the
@@ -498,12 +496,12 @@ impl<R: Fn(usize, usize, f64) -> Reach + Sync> Fill<'_, R> {
             input.conditions,
             input.neighbours,
         );
-        let (model, constants) = (input.settings.laplacian, input.constants);
+        let constants = input.constants;
         // `a_ij` of a pair within reach (`r2` is `|r_ij|²`): the point
         // pair's, or its mean over the body segment ([`Segments`]); the
         // same from either row, so the matrix stays symmetric.
         let pair = |r: DVec2, r2: f64, how: Reach| match how {
-            Reach::Segment(a) => segment_coefficient(r, a, model, constants),
+            Reach::Segment(a) => segment_coefficient(r, a, constants.laplacian.radius, &point),
             _ => point(r2.sqrt()),
         };
         row_slices
