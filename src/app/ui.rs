@@ -654,8 +654,10 @@ fn solver_section(ui: &mut egui::Ui, p: &mut PanelParams, state: &mut PanelState
                     "With a low sound speed the water rings; the implicit step damps \
                      that less as the step shrinks. A step shorter than T_d adds the \
                      damping back, so a finer step damps the ringing as a step of \
-                     T_d does (docs/pressure.md). Needs the mixed or higher-order \
-                     source.",
+                     T_d does. For a time-step study set it to the coarsest step: \
+                     on the 45° drop at l0 = 5 mm the probe peaks (8 ms means) then \
+                     agree within 3-10 % from 1 to 0.1 ms, 39-52 % apart without it \
+                     (docs/pressure.md). Needs the mixed or higher-order source.",
                 )
                 .changed()
             {
