@@ -748,39 +748,44 @@ mod tests {
 
     /// A free-surface neighbour is a Dirichlet `P = 0`: no column, but its
     /// coefficient stays on the diagonal, so rows next to the surface are
-    /// strictly diagonally dominant and interior rows sum to zero.
+    /// strictly diagonally dominant and interior rows sum to zero. For each
+    /// Laplacian model: the fill picks the model's coefficient outside its
+    /// pair loop, so each arm is checked against the shared per-pair one.
     #[test]
     fn surface_neighbours_stay_on_the_diagonal_only() {
         let b = block(0.01);
-        let settings = SolverSettings {
-            sound_speed: 0.0,
-            ..SolverSettings::default()
-        };
-        let mut eq = PressureEquation::default();
-        assemble(&input(&b, &settings), 1, &mut eq);
-        let m = &eq.matrix;
-        for (i, &u) in eq.unknown_of.iter().enumerate() {
-            if b.conditions[i] != PressureCondition::Interior {
-                assert_eq!(u, NOT_UNKNOWN);
-                continue;
+        for laplacian in [LaplacianModel::Standard, LaplacianModel::HigherOrder] {
+            let settings = SolverSettings {
+                sound_speed: 0.0,
+                laplacian,
+                ..SolverSettings::default()
+            };
+            let mut eq = PressureEquation::default();
+            assemble(&input(&b, &settings), 1, &mut eq);
+            let m = &eq.matrix;
+            for (i, &u) in eq.unknown_of.iter().enumerate() {
+                if b.conditions[i] != PressureCondition::Interior {
+                    assert_eq!(u, NOT_UNKNOWN);
+                    continue;
+                }
+                let u = u as usize;
+                let range = m.row_offsets[u]..m.row_offsets[u + 1];
+                let row_sum: f64 = m.values[range].iter().sum();
+                let surface_weight: f64 = b
+                    .list
+                    .of(i)
+                    .iter()
+                    .filter(|&&j| b.conditions[j as usize] == PressureCondition::FreeSurface)
+                    .map(|&j| {
+                        let r = (b.positions[j as usize] - b.positions[i]).length();
+                        laplacian_coefficient(laplacian, r, &b.constants)
+                    })
+                    .sum();
+                assert!(
+                    (row_sum - surface_weight).abs() <= 1e-9 * m.values[m.diagonal[u]],
+                    "{laplacian:?}, particle {i}: row sum {row_sum}, surface neighbours {surface_weight}"
+                );
             }
-            let u = u as usize;
-            let range = m.row_offsets[u]..m.row_offsets[u + 1];
-            let row_sum: f64 = m.values[range].iter().sum();
-            let surface_weight: f64 = b
-                .list
-                .of(i)
-                .iter()
-                .filter(|&&j| b.conditions[j as usize] == PressureCondition::FreeSurface)
-                .map(|&j| {
-                    let r = (b.positions[j as usize] - b.positions[i]).length();
-                    laplacian_coefficient(settings.laplacian, r, &b.constants)
-                })
-                .sum();
-            assert!(
-                (row_sum - surface_weight).abs() <= 1e-9 * m.values[m.diagonal[u]],
-                "particle {i}: row sum {row_sum}, surface neighbours {surface_weight}"
-            );
         }
     }
 
