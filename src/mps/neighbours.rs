@@ -258,15 +258,22 @@ impl CellGrid {
         let a0 = along.saturating_sub(1);
         let a1 = (along + 1).min(per_line - 1);
         let own = extra.map_or(0.0, |e| e[slot]);
+        // Each batch writes its flags before reading them; zeroed once per
+        // particle rather than once per cell line (a 512-byte memset each).
+        let mut flags = [0usize; BATCH];
         for l in line.saturating_sub(1)..=(line + 1).min(lines - 1) {
             let first = l * per_line;
             let range = self.cell_start[first + a0]..self.cell_start[first + a1 + 1];
             let candidates = &self.sorted[range.clone()];
             let at = &self.sorted_positions[range.clone()];
-            let mut len = out.len();
-            out.resize(len + candidates.len(), 0);
-            let slots = &mut out[..];
-            let mut flags = [0usize; BATCH];
+            // Every candidate is written at the end of the kept ones and
+            // kept by advancing past it, so the slots need no zeroing first
+            // (a `resize` here and the flags above, zeroed per cell line,
+            // were 2-3 % of the 45° drop in memset; docs/benchmarks.md).
+            out.reserve(candidates.len());
+            let kept_before = out.len();
+            let slots = &mut out.spare_capacity_mut()[..candidates.len()];
+            let mut len = 0;
             for (b, (js, xs)) in candidates.chunks(BATCH).zip(at.chunks(BATCH)).enumerate() {
                 match extra {
                     None => {
@@ -285,11 +292,14 @@ impl CellGrid {
                     }
                 }
                 for (&j, &f) in js.iter().zip(&flags) {
-                    slots[len] = j;
+                    slots[len].write(j);
                     len += f;
                 }
             }
-            out.truncate(len);
+            // SAFETY: `len` only ever advances past a slot just written, so
+            // the first `len` slots past `kept_before` are initialised, and
+            // `len <= candidates.len()` lies within the reserved capacity.
+            unsafe { out.set_len(kept_before + len) };
         }
     }
 
