@@ -302,13 +302,14 @@ fn setup_scene(
             NoFrustumCulling,
         ))
         .id();
+    let empty = OutlineVertices::default().or_placeholder();
     let mesh = Mesh::new(
         PrimitiveTopology::TriangleList,
         RenderAssetUsages::MAIN_WORLD | RenderAssetUsages::RENDER_WORLD,
     )
-    .with_inserted_attribute(Mesh::ATTRIBUTE_POSITION, Vec::<[f32; 3]>::new())
-    .with_inserted_attribute(Mesh::ATTRIBUTE_COLOR, Vec::<[f32; 4]>::new())
-    .with_inserted_indices(Indices::U32(Vec::new()));
+    .with_inserted_attribute(Mesh::ATTRIBUTE_POSITION, empty.positions)
+    .with_inserted_attribute(Mesh::ATTRIBUTE_COLOR, empty.colours)
+    .with_inserted_indices(Indices::U32(empty.indices));
     let outline = meshes.add(mesh);
     commands.spawn((
         Mesh2d(outline.clone()),
@@ -472,6 +473,24 @@ pub struct OutlineVertices {
     pub indices: Vec<u32>,
 }
 
+impl OutlineVertices {
+    /// What the outline's mesh is given: these vertices, or without a body
+    /// one degenerate, transparent triangle. Bevy 0.19.1's mesh allocator
+    /// logs an error ("Use-after-free: attempted to copy element data for
+    /// an unallocated key") at every upload of a mesh with no vertices:
+    /// twice a frame, a thousand lines in 20 s, in a scene with no wedge.
+    fn or_placeholder(self) -> Self {
+        if !self.indices.is_empty() {
+            return self;
+        }
+        OutlineVertices {
+            positions: vec![[0.0; 3]; 3],
+            colours: vec![[0.0; 4]; 3],
+            indices: vec![0, 1, 2],
+        }
+    }
+}
+
 /// The body's outline (none without a body), its line as wide as a third
 /// of a particle.
 pub fn outline_vertices(frame: &Frame) -> OutlineVertices {
@@ -619,7 +638,7 @@ fn update_scene_drawing(
     if images.insert(&drawing.image, image).is_err() {
         return;
     }
-    let outline = outline_vertices(frame);
+    let outline = outline_vertices(frame).or_placeholder();
     if let Some(mut mesh) = meshes.get_mut(&drawing.outline) {
         mesh.insert_attribute(Mesh::ATTRIBUTE_POSITION, outline.positions);
         mesh.insert_attribute(Mesh::ATTRIBUTE_COLOR, outline.colours);
@@ -637,6 +656,20 @@ mod tests {
         assert_eq!(viridis(1.0), viridis(7.0));
         assert!(viridis(1.0)[0] > 0.9 && viridis(0.0)[2] > 0.3);
         assert_eq!(viridis(f64::NAN), viridis(0.0));
+    }
+
+    #[test]
+    fn a_scene_without_a_body_gets_an_invisible_triangle_not_an_empty_mesh() {
+        let mut frame = raster::default_frame();
+        frame.body = None;
+        let none = outline_vertices(&frame);
+        assert!(none.positions.is_empty() && none.indices.is_empty());
+        let mesh = none.or_placeholder();
+        assert_eq!((mesh.positions.len(), mesh.indices.len()), (3, 3));
+        assert!(mesh.colours.iter().all(|c| c[3] == 0.0), "transparent");
+        // With a body the outline goes through unchanged.
+        let hull = outline_vertices(&raster::default_frame());
+        assert_eq!(hull.clone().or_placeholder().positions, hull.positions);
     }
 
     #[test]

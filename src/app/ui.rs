@@ -881,8 +881,20 @@ fn plots_section(ui: &mut egui::Ui, run: &RunHandle) {
             // steps are longer than the case's window (Live's 4 ms steps: 8 ms).
             let times: Vec<f64> = h.rows.iter().map(|r| r[0]).collect();
             let window = effective_width(&times, run.case().output.noise_window);
+            // Every pressure probe: the wedge's face probes P1..P5 and the
+            // case's own (a dam break's wall, a tank's bottom).
             let pressure: Vec<usize> = (1..h.columns.len())
-                .filter(|&c| h.columns[c].starts_with('P') && h.columns[c].ends_with("[Pa]"))
+                .filter(|&c| h.columns[c].ends_with("[Pa]"))
+                .collect();
+            // The case's length probes (a surge front, water levels); the
+            // wedge's own lengths are its state, drawn below as its speed.
+            let lengths: Vec<usize> = (1..h.columns.len())
+                .filter(|&c| {
+                    let name = &h.columns[c];
+                    name.ends_with("[m]")
+                        && !name.starts_with("wedge_")
+                        && !name.starts_with("wetted_half_width")
+                })
                 .collect();
             if !pressure.is_empty() {
                 ui.label(format!(
@@ -913,6 +925,22 @@ fn plots_section(ui: &mut egui::Ui, run: &RunHandle) {
                                         .width(1.5),
                                 );
                             }
+                        }
+                    });
+            }
+            if !lengths.is_empty() {
+                ui.label("Probe lengths [m] vs t [s]: surge fronts and water levels");
+                let buckets = plot_runs(ui.available_width());
+                Plot::new("lengths")
+                    .height(100.0)
+                    .legend(Legend::default())
+                    .show(ui, |plot| {
+                        for (k, &c) in lengths.iter().enumerate() {
+                            let name = h.columns[c].trim_end_matches("[m]").to_string();
+                            let points = series(run, c, buckets);
+                            plot.line(
+                                Line::new(name, PlotPoints::from(points)).color(probe_colour(k)),
+                            );
                         }
                     });
             }
