@@ -474,6 +474,15 @@ pub struct OutlineVertices {
 }
 
 impl OutlineVertices {
+    /// Appends `other`'s triangles after these.
+    fn append(&mut self, other: OutlineVertices) {
+        let base = self.positions.len() as u32;
+        self.positions.extend(other.positions);
+        self.colours.extend(other.colours);
+        self.indices
+            .extend(other.indices.into_iter().map(|i| base + i));
+    }
+
     /// What the outline's mesh is given: these vertices, or without a body
     /// one degenerate, transparent triangle. Bevy 0.19.1's mesh allocator
     /// logs an error ("Use-after-free: attempted to copy element data for
@@ -530,6 +539,34 @@ pub fn outline_vertices(frame: &Frame) -> OutlineVertices {
         colours,
         indices,
     }
+}
+
+/// A marker where each pressure probe reads, in the colour the panel's
+/// plot draws that probe's line in: a dark diamond under a coloured one, so
+/// that it shows on any colour map, a particle and a half across or 12
+/// logical pixels, whichever is larger (`metres_per_px` is the view's
+/// scale), so that it shows in a wide tank too.
+pub fn probe_marker_vertices(frame: &Frame, metres_per_px: f32) -> OutlineVertices {
+    let mut v = OutlineVertices::default();
+    let outer = (0.75 * frame.l0 as f32).max(6.0 * metres_per_px);
+    let dark = linear([0.05, 0.05, 0.05]);
+    for (k, point) in frame.pressure_probes.iter().enumerate() {
+        let Some(point) = point else { continue };
+        let c = point.as_vec2();
+        let plot = super::ui::probe_colour(k);
+        let colour = linear([plot.r(), plot.g(), plot.b()].map(|x| x as f32 / 255.0));
+        for (half, colour) in [(outer, dark), (outer * 2.0 / 3.0, colour)] {
+            let base = v.positions.len() as u32;
+            for d in [Vec2::X, Vec2::Y, -Vec2::X, -Vec2::Y] {
+                let p = c + d * half;
+                v.positions.push([p.x, p.y, 0.5]);
+            }
+            v.colours.extend(std::iter::repeat_n(colour, 4));
+            v.indices
+                .extend([base, base + 1, base + 2, base, base + 2, base + 3]);
+        }
+    }
+    v
 }
 
 /// Most pixels the particle image has; a larger view is drawn at a coarser
@@ -638,7 +675,9 @@ fn update_scene_drawing(
     if images.insert(&drawing.image, image).is_err() {
         return;
     }
-    let outline = outline_vertices(frame).or_placeholder();
+    let mut outline = outline_vertices(frame);
+    outline.append(probe_marker_vertices(frame, ortho.scale));
+    let outline = outline.or_placeholder();
     if let Some(mut mesh) = meshes.get_mut(&drawing.outline) {
         mesh.insert_attribute(Mesh::ATTRIBUTE_POSITION, outline.positions);
         mesh.insert_attribute(Mesh::ATTRIBUTE_COLOR, outline.colours);
@@ -670,6 +709,42 @@ mod tests {
         // With a body the outline goes through unchanged.
         let hull = outline_vertices(&raster::default_frame());
         assert_eq!(hull.clone().or_placeholder().positions, hull.positions);
+    }
+
+    #[test]
+    fn each_pressure_probe_is_marked_in_its_plot_colour_where_it_reads() {
+        let frame = raster::default_frame();
+        let body = frame.body.as_ref().expect("a wedge");
+        assert_eq!(frame.pressure_probes.len(), 5, "P1..P5");
+        let v = probe_marker_vertices(&frame, 1e-3);
+        // Two diamonds per probe, four corners each.
+        assert_eq!(v.positions.len(), 5 * 2 * 4);
+        assert_eq!(v.indices.len(), 5 * 2 * 6);
+        assert!(v.indices.iter().all(|&i| (i as usize) < v.positions.len()));
+        for (k, point) in frame.pressure_probes.iter().enumerate() {
+            let point = point.expect("a face probe has a place");
+            // On the right face, below the chine.
+            let along = (point - body.keel).length();
+            assert!(along > 0.0 && along < 0.2, "P{}: {along} m", k + 1);
+            // The coloured diamond's corners surround the point.
+            let corners = &v.positions[(2 * k + 1) * 4..(2 * k + 2) * 4];
+            let centre = corners
+                .iter()
+                .fold(Vec2::ZERO, |a, p| a + Vec2::new(p[0], p[1]))
+                / 4.0;
+            assert!(centre.distance(point.as_vec2()) < 1e-4);
+            let plot = super::super::ui::probe_colour(k);
+            let expected = linear([plot.r(), plot.g(), plot.b()].map(|x| x as f32 / 255.0));
+            assert_eq!(v.colours[(2 * k + 1) * 4], expected);
+        }
+        // A tank's field figure has no place, and is skipped (the colours
+        // still count it, as the plot does).
+        let mut frame = frame;
+        frame.pressure_probes.insert(0, None);
+        assert_eq!(
+            probe_marker_vertices(&frame, 1e-3).positions.len(),
+            5 * 2 * 4
+        );
     }
 
     #[test]

@@ -830,7 +830,7 @@ fn series(run: &RunHandle, column: usize, buckets: usize) -> Vec<[f64; 2]> {
 }
 
 /// The `k`-th plotted line's colour.
-fn probe_colour(k: usize) -> egui::Color32 {
+pub(super) fn probe_colour(k: usize) -> egui::Color32 {
     const COLOURS: [egui::Color32; 6] = [
         egui::Color32::from_rgb(31, 119, 180),
         egui::Color32::from_rgb(255, 127, 14),

@@ -14,6 +14,7 @@ use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
 use crate::case::CaseFile;
+use crate::mps::probes::ProbeKind;
 use crate::mps::{LiveSettings, Particles, RigidBody, StepStats};
 use crate::run::{PpeSummary, ProbeHistory, RetrySummary, Run};
 use crate::validation;
@@ -34,6 +35,10 @@ pub struct Frame {
     pub particles: Particles,
     /// The wedge, if any.
     pub body: Option<RigidBody>,
+    /// Where each pressure probe reads, m, in the order of its `[Pa]`
+    /// column (the order the panel's plot colours them in); `None` for a
+    /// figure of the whole field.
+    pub pressure_probes: Vec<Option<glam::DVec2>>,
     /// Particle spacing, m.
     pub l0: f64,
     /// Number density of the full lattice, n0.
@@ -76,6 +81,7 @@ impl Frame {
             steps: sim.steps(),
             particles: sim.particles().clone(),
             body: sim.body().cloned(),
+            pressure_probes: pressure_probe_points(run),
             l0: sim.l0(),
             n0: sim.constants().number_density.n0,
             water_level: run.water_level(),
@@ -105,6 +111,7 @@ impl Frame {
         q.number_density.clone_from(&p.number_density);
         q.condition.clone_from(&p.condition);
         self.body.clone_from(&sim.body().cloned());
+        self.pressure_probes = pressure_probe_points(run);
         self.serial = serial;
         self.generation = generation;
         self.time = sim.time();
@@ -125,6 +132,27 @@ impl Frame {
         self.threads = sim.threads();
         self.finished = run.finished();
     }
+}
+
+/// Where each of `run`'s pressure probes reads now, in the order of their
+/// `[Pa]` columns: a fixed point, a point on the wedge's face (none while
+/// there is no wedge), or `None` for a figure of the whole field.
+fn pressure_probe_points(run: &Run) -> Vec<Option<glam::DVec2>> {
+    let body = run.sim().body();
+    run.probes()
+        .iter()
+        .filter_map(|p| match p.kind {
+            ProbeKind::Pressure { position } => Some(Some(position)),
+            ProbeKind::BodyPressure { distance } => {
+                Some(body.map(|b| b.right_face_point(distance)))
+            }
+            ProbeKind::HydrostaticDeviation { .. } => Some(None),
+            ProbeKind::SurgeFront { .. }
+            | ProbeKind::WaterHeight { .. }
+            | ProbeKind::BodyMotion
+            | ProbeKind::WettedHalfWidth => None,
+        })
+        .collect()
 }
 
 /// What changes only with a rebuild.
