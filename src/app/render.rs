@@ -483,11 +483,12 @@ impl OutlineVertices {
             .extend(other.indices.into_iter().map(|i| base + i));
     }
 
-    /// What the outline's mesh is given: these vertices, or without a body
-    /// one degenerate, transparent triangle. Bevy 0.19.1's mesh allocator
-    /// logs an error ("Use-after-free: attempted to copy element data for
-    /// an unallocated key") at every upload of a mesh with no vertices:
-    /// twice a frame, a thousand lines in 20 s, in a scene with no wedge.
+    /// What the overlay's mesh is given: these vertices, or, with nothing
+    /// to draw (no wedge, no probe with a place), one degenerate,
+    /// transparent triangle. Bevy 0.19.1's mesh allocator logs an error
+    /// ("Use-after-free: attempted to copy element data for an unallocated
+    /// key") at every upload of a mesh with no vertices: twice a frame, a
+    /// thousand lines in 20 s, in a scene with no wedge.
     fn or_placeholder(self) -> Self {
         if !self.indices.is_empty() {
             return self;
