@@ -888,14 +888,7 @@ fn plots_section(ui: &mut egui::Ui, run: &RunHandle) {
                 .collect();
             // The case's length probes (a surge front, water levels); the
             // wedge's own lengths are its state, drawn below as its speed.
-            let lengths: Vec<usize> = (1..h.columns.len())
-                .filter(|&c| {
-                    let name = &h.columns[c];
-                    name.ends_with("[m]")
-                        && !name.starts_with("wedge_")
-                        && !name.starts_with("wetted_half_width")
-                })
-                .collect();
+            let lengths = run.length_columns();
             if !pressure.is_empty() {
                 ui.label(format!(
                     "Probe pressure [Pa] vs t [s]: raw (faint) and its {:.1} ms moving mean",

@@ -173,6 +173,9 @@ pub struct RunInfo {
     /// Logvinovich model, `(name, [t, N/m])` from contact to the chine, for
     /// the same entries; empty otherwise.
     pub force_theory: Vec<(&'static str, Vec<[f64; 2]>)>,
+    /// History columns of the case's length probes (surge fronts, water
+    /// levels), not the wedge's own state.
+    pub length_columns: Vec<usize>,
 }
 
 impl RunInfo {
@@ -184,8 +187,27 @@ impl RunInfo {
             history: run.history().clone(),
             wagner: wagner_curves(run),
             force_theory: force_theory(run),
+            length_columns: length_columns(run),
         }
     }
+}
+
+/// The history columns (after `t[s]`, each probe's in order) of `run`'s
+/// surge-front and water-height probes.
+fn length_columns(run: &Run) -> Vec<usize> {
+    let mut column = 1;
+    let mut out = Vec::new();
+    for p in run.probes() {
+        let n = p.columns().len();
+        if matches!(
+            p.kind,
+            ProbeKind::SurgeFront { .. } | ProbeKind::WaterHeight { .. }
+        ) {
+            out.extend(column..column + n);
+        }
+        column += n;
+    }
+    out
 }
 
 /// The largest deadrise the panel draws the theories for, degrees.
@@ -465,6 +487,10 @@ impl RunHandle {
     /// The theories' force for a constant-speed entry ([`RunInfo::force_theory`]).
     pub fn force_theory(&self) -> &[(&'static str, Vec<[f64; 2]>)] {
         &self.info.force_theory
+    }
+    /// The case's length-probe columns ([`RunInfo::length_columns`]).
+    pub fn length_columns(&self) -> &[usize] {
+        &self.info.length_columns
     }
     /// Probe rows up to the latest frame.
     pub fn history(&self) -> &ProbeHistory {
@@ -761,6 +787,41 @@ mod tests {
     }
 
     const WEDGE30: &str = include_str!("../../cases/wedge30_constant_velocity.toml");
+
+    /// The panel's lengths plot takes the case's fronts and levels by their
+    /// kind, and none of the wedge's own lengths (its keel height, its
+    /// wetted half-width).
+    #[test]
+    fn length_columns_are_the_cases_fronts_and_levels_only() {
+        let names = |run: &Run| -> Vec<String> {
+            length_columns(run)
+                .iter()
+                .map(|&c| run.history().columns[c].clone())
+                .collect()
+        };
+        let dam = run_of(
+            include_str!("../../cases/dam_break.toml"),
+            "dam_break",
+            &["solver.l0=0.02"],
+        );
+        assert_eq!(names(&dam), ["front[m]", "h_left[m]"]);
+        let fixed = run_of(
+            include_str!("../../cases/wedge45_archimedes.toml"),
+            "archimedes",
+            &["solver.l0=0.02"],
+        );
+        assert_eq!(
+            names(&fixed),
+            [
+                "level_x005[m]",
+                "level_x015[m]",
+                "level_x065[m]",
+                "level_x075[m]"
+            ]
+        );
+        let drop = run_of(crate::case::DEFAULT_CASE, "default", &["solver.l0=0.02"]);
+        assert!(names(&drop).is_empty(), "{:?}", names(&drop));
+    }
 
     /// The constant-speed entry gets Wagner's curve at each face probe,
     /// peaking near `Cp_max ½ρV²` once the root has passed it and cut at
