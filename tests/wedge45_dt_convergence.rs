@@ -24,7 +24,7 @@
 //! 0.2 s agree within 17-27 % (2 ms means) and 6-12 % (10 ms means) across
 //! the three steps (docs/pressure.md). With `acoustic_damping_time = 1e-3`
 //! (not in the case) the spread of 8 ms means over 20 starts at 10 mm is
-//! 8-17 % per probe, and at the Fine preset's 5 mm over six starts 3-10 %
+//! 4-17 % per probe, and at the Fine preset's 5 mm over six starts 3-10 %
 //! (force 0.5 %), against 39-52 % there without it; in the 2 ms means this
 //! test takes, 10-16 % against 36-51 % (`sweeps/dt_fine_damped.toml`). The
 //! noise stays over a fifth of the paper scheme's. About a minute on 2 cores:
