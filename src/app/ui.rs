@@ -14,7 +14,7 @@ use std::sync::mpsc::{Receiver, TryRecvError};
 use bevy::prelude::*;
 use bevy_egui::input::EguiWantsInput;
 use bevy_egui::{EguiContexts, EguiPrimaryContextPass, egui};
-use egui_plot::{Legend, Line, LineStyle, Plot, PlotPoints};
+use egui_plot::{ColorConflictHandling, Legend, Line, LineStyle, Plot, PlotPoints};
 
 use super::render::{
     COLOUR_BAR_HEIGHT, ColourField, ColourSettings, SceneView, SoftwareRenderer, viridis,
@@ -903,16 +903,23 @@ fn plots_section(ui: &mut egui::Ui, run: &RunHandle) {
                     );
                 }
                 let buckets = plot_runs(ui.available_width());
+                // A probe's faint raw line, its moving mean and its Wagner
+                // line share its name, so one legend entry shows (and
+                // hides) all three; the entry takes the colour of the last
+                // drawn, the probe's own, where egui_plot's default would
+                // grey it for the faint line's different alpha.
                 Plot::new("pressure")
                     .height(125.0)
-                    .legend(Legend::default())
+                    .legend(
+                        Legend::default().color_conflict_handling(ColorConflictHandling::PickLast),
+                    )
                     .show(ui, |plot| {
                         for (k, &c) in pressure.iter().enumerate() {
                             let name = h.columns[c].trim_end_matches("[Pa]").to_string();
                             raw_and_smoothed(plot, run, c, &name, k, (window, buckets));
                             if let Some((_, points)) = wagner.iter().find(|(col, _)| *col == c) {
                                 plot.line(
-                                    Line::new("Wagner", PlotPoints::from(points.clone()))
+                                    Line::new(name.as_str(), PlotPoints::from(points.clone()))
                                         .color(probe_colour(k))
                                         .style(LineStyle::dashed_loose())
                                         .width(1.5),
