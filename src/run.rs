@@ -477,6 +477,11 @@ impl Run {
     pub fn water_level(&self) -> f64 {
         self.water_level
     }
+    /// The wedge's downward speed when its keel reached the still-water
+    /// level, m/s (`None` without a wedge, or before it got there).
+    pub fn impact_velocity(&self) -> Option<f64> {
+        self.wedge.and_then(|w| w.impact_velocity)
+    }
     /// Statistics of the last step.
     pub fn last_stats(&self) -> Option<&StepStats> {
         self.last_stats.as_ref()

@@ -99,6 +99,19 @@ pub fn effective_width(times: &[f64], width: f64) -> f64 {
 pub fn noise_figure(times: &[f64], values: &[f64], width: f64) -> NoiseFigure {
     let width = effective_width(times, width);
     let smoothed = moving_mean(times, values, width);
+    figure_of_smoothed(times, values, &smoothed, width)
+}
+
+/// [`noise_figure`] from a moving mean already taken: `smoothed` is
+/// [`moving_mean`]`(times, values, width)` with `width` already through
+/// [`effective_width`] (the window's plots draw that mean and read their
+/// figures off it, rather than smoothing each signal twice a frame).
+pub fn figure_of_smoothed(
+    times: &[f64],
+    values: &[f64],
+    smoothed: &[f64],
+    width: f64,
+) -> NoiseFigure {
     if smoothed.is_empty() {
         return NoiseFigure {
             window: width,
@@ -107,7 +120,7 @@ pub fn noise_figure(times: &[f64], values: &[f64], width: f64) -> NoiseFigure {
     }
     let squares: f64 = values
         .iter()
-        .zip(&smoothed)
+        .zip(smoothed)
         .map(|(v, m)| (v - m) * (v - m))
         .sum();
     let (mut max_k, mut min) = (0, f64::INFINITY);

@@ -26,7 +26,9 @@ use crate::mps::{
     BodyFace, LaplacianModel, LiveSettings, PressureSource, SurfaceCondition, SurfaceDetection,
 };
 use crate::run::Run;
-use crate::signal::{effective_width, min_max_points, moving_mean};
+use crate::signal::{
+    NoiseFigure, effective_width, figure_of_smoothed, min_max_points, moving_mean, noise_figure,
+};
 
 /// Runs of rows each plotted line is cut into (each drawn as its lowest and
 /// highest point, see [`crate::signal::min_max_points`]), per point of the
@@ -845,7 +847,8 @@ pub(super) fn probe_colour(k: usize) -> egui::Color32 {
 /// A raw signal drawn faint with its centred moving mean over `window` s
 /// (smoothed over every row, then thinned for drawing into `buckets` runs)
 /// over it, in one colour. The column is read from the history once for
-/// both lines.
+/// both lines. Returns the signal's noise figure over that window, as
+/// `summary.json` gives it.
 fn raw_and_smoothed(
     plot: &mut egui_plot::PlotUi,
     run: &RunHandle,
@@ -853,11 +856,12 @@ fn raw_and_smoothed(
     name: &str,
     k: usize,
     (window, buckets): (f64, usize),
-) {
+) -> NoiseFigure {
     let colour = probe_colour(k);
     let faint = egui::Color32::from_rgba_unmultiplied(colour.r(), colour.g(), colour.b(), 60);
     let (times, values) = column_series(run, column);
     let smoothed = moving_mean(&times, &values, window);
+    let figure = figure_of_smoothed(&times, &values, &smoothed, window);
     let raw = min_max_points(&times, &values, buckets);
     let smoothed = min_max_points(&times, &smoothed, buckets);
     plot.line(
@@ -870,6 +874,119 @@ fn raw_and_smoothed(
             .color(colour)
             .width(2.0),
     );
+    figure
+}
+
+/// The scale the panel gives probe pressures in beside pascals: `½ρV²`
+/// (`q`) of the wedge's impact speed `V` once it has reached the water
+/// moving, else `ρgH` of the still water (`H` its depth: a tank, a dam
+/// break's column, a wedge held still or not yet in the water); `None`
+/// without water.
+fn pressure_scale(
+    wedge: bool,
+    impact_velocity: Option<f64>,
+    density: f64,
+    weight_density: f64,
+    water_level: f64,
+) -> Option<(f64, &'static str)> {
+    match impact_velocity {
+        Some(v) if wedge && v > 0.0 => Some((0.5 * density * v * v, "q")),
+        _ if water_level > 0.0 => Some((weight_density * water_level, "ρgH")),
+        _ => None,
+    }
+}
+
+/// A pressure in Pa, or kPa from 1 kPa up, to three figures.
+fn pascals(p: f64) -> String {
+    if p.abs() >= 1e4 {
+        format!("{:.1} kPa", p / 1e3)
+    } else if p.abs() >= 1e3 {
+        format!("{:.2} kPa", p / 1e3)
+    } else {
+        format!("{p:.0} Pa")
+    }
+}
+
+/// One row of the panel's probe figures: the name, the largest moving
+/// mean and its time, and the noise beside it; for a pressure also in
+/// `scale` (see [`pressure_scale`]), for a force (`unit` "N/m") in N/m.
+fn figure_row(name: &str, unit: &str, f: &NoiseFigure, scale: Option<(f64, &str)>) -> [String; 4] {
+    let value = |x: f64| match (unit, scale) {
+        ("Pa", Some((s, label))) => format!("{} ({:.2} {label})", pascals(x), x / s),
+        ("Pa", None) => pascals(x),
+        _ => format!("{x:.0} {unit}"),
+    };
+    [
+        name.to_string(),
+        value(f.smoothed_max),
+        format!("{:.3} s", f.time_of_smoothed_max),
+        value(f.noise),
+    ]
+}
+
+/// The figures `summary.json` gives each pressure probe, under the plot
+/// that draws them: each probe's largest moving mean, when it came and the
+/// noise beside it, in Pa and in the scene's pressure scale; then the
+/// wedge's force in N/m.
+fn probe_figures(
+    ui: &mut egui::Ui,
+    run: &RunHandle,
+    figures: &[(String, NoiseFigure)],
+    window: f64,
+) {
+    let frame = run.frame();
+    let scale = pressure_scale(
+        frame.body.is_some(),
+        frame.impact_velocity,
+        frame.density,
+        frame.weight_density,
+        frame.water_level,
+    );
+    let h = run.history();
+    let force = h.column("wedge_fy").map(|c| {
+        let (times, values) = column_series(run, c);
+        noise_figure(&times, &values, window)
+    });
+    let scale_note = match scale {
+        Some((s, "q")) => format!(
+            "; q = ½ρV² = {} at the impact's {:.2} m/s",
+            pascals(s),
+            frame.impact_velocity.unwrap_or(0.0)
+        ),
+        Some((s, label)) => format!("; {label} = {} (H the still water's depth)", pascals(s)),
+        None => String::new(),
+    };
+    ui.label(format!(
+        "Peak of the {:.1} ms mean, when, and noise (RMS of raw minus the mean){scale_note}",
+        window * 1e3
+    ));
+    egui::Grid::new("probe_figures")
+        .striped(true)
+        .num_columns(4)
+        .show(ui, |ui| {
+            for heading in ["", "peak", "at", "noise"] {
+                ui.label(egui::RichText::new(heading).strong());
+            }
+            ui.end_row();
+            let rows = figures
+                .iter()
+                .enumerate()
+                .map(|(k, (name, f))| (probe_colour(k), figure_row(name, "Pa", f, scale)));
+            let force_row = force.map(|f| {
+                (
+                    ui.visuals().text_color(),
+                    figure_row("force", "N/m", &f, None),
+                )
+            });
+            for (colour, row) in rows.chain(force_row) {
+                let [name, peak, at, noise] = row;
+                ui.colored_label(colour, name);
+                ui.label(peak);
+                ui.label(at);
+                ui.label(noise);
+                ui.end_row();
+            }
+        });
 }
 
 fn plots_section(ui: &mut egui::Ui, run: &RunHandle) {
@@ -903,20 +1020,27 @@ fn plots_section(ui: &mut egui::Ui, run: &RunHandle) {
                     );
                 }
                 let buckets = plot_runs(ui.available_width());
+                let mut figures: Vec<(String, NoiseFigure)> = Vec::new();
                 // A probe's faint raw line, its moving mean and its Wagner
                 // line share its name, so one legend entry shows (and
                 // hides) all three; the entry takes the colour of the last
                 // drawn, the probe's own, where egui_plot's default would
-                // grey it for the faint line's different alpha.
+                // grey it for the faint line's different alpha. The entries
+                // keep the case's probe order (P1..P5, a wall's sensors from
+                // the floor up), not the names' alphabetical one.
                 Plot::new("pressure")
                     .height(125.0)
                     .legend(
-                        Legend::default().color_conflict_handling(ColorConflictHandling::PickLast),
+                        Legend::default()
+                            .color_conflict_handling(ColorConflictHandling::PickLast)
+                            .follow_insertion_order(true),
                     )
                     .show(ui, |plot| {
                         for (k, &c) in pressure.iter().enumerate() {
                             let name = h.columns[c].trim_end_matches("[Pa]").to_string();
-                            raw_and_smoothed(plot, run, c, &name, k, (window, buckets));
+                            let figure =
+                                raw_and_smoothed(plot, run, c, &name, k, (window, buckets));
+                            figures.push((name.clone(), figure));
                             if let Some((_, points)) = wagner.iter().find(|(col, _)| *col == c) {
                                 plot.line(
                                     Line::new(name.as_str(), PlotPoints::from(points.clone()))
@@ -927,6 +1051,7 @@ fn plots_section(ui: &mut egui::Ui, run: &RunHandle) {
                             }
                         }
                     });
+                probe_figures(ui, run, &figures, window);
             }
             if !lengths.is_empty() {
                 ui.label("Probe lengths [m] vs t [s]: surge fronts and water levels");
@@ -1199,5 +1324,70 @@ fn number(v: f64) -> String {
         format!("{v:.2e}")
     } else {
         format!("{v:.2}")
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn probe_pressures_are_scaled_by_the_impact_or_the_still_water() {
+        // A wedge that hit the water at 1 m/s: q = ½ρV² = 500 Pa.
+        assert_eq!(
+            pressure_scale(true, Some(1.0), 1000.0, 9810.0, 0.5),
+            Some((500.0, "q"))
+        );
+        // Still in the air, or held still: the still water's ρgH.
+        assert_eq!(
+            pressure_scale(true, None, 1000.0, 9810.0, 0.5),
+            Some((4905.0, "ρgH"))
+        );
+        assert_eq!(
+            pressure_scale(true, Some(0.0), 1000.0, 9810.0, 0.5),
+            Some((4905.0, "ρgH"))
+        );
+        // A tank or a dam break: ρgH; no water, no scale.
+        assert_eq!(
+            pressure_scale(false, None, 1000.0, 9810.0, 0.6),
+            Some((9810.0 * 0.6, "ρgH"))
+        );
+        assert_eq!(pressure_scale(false, None, 1000.0, 9810.0, 0.0), None);
+    }
+
+    #[test]
+    fn a_figure_row_gives_the_peak_its_time_and_the_noise_in_both_units() {
+        let f = NoiseFigure {
+            window: 2e-3,
+            noise: 59.3,
+            smoothed_max: 3302.3,
+            time_of_smoothed_max: 0.121,
+            smoothed_min: -10.0,
+        };
+        assert_eq!(
+            figure_row("P1", "Pa", &f, Some((490.5, "q"))),
+            [
+                "P1".to_string(),
+                "3.30 kPa (6.73 q)".to_string(),
+                "0.121 s".to_string(),
+                "59 Pa (0.12 q)".to_string()
+            ]
+        );
+        assert_eq!(figure_row("P1", "Pa", &f, None)[1], "3.30 kPa");
+        let force = NoiseFigure {
+            noise: 8.7,
+            smoothed_max: 672.8,
+            ..f
+        };
+        assert_eq!(
+            figure_row("force", "N/m", &force, Some((490.5, "q")))[1..],
+            [
+                "673 N/m".to_string(),
+                "0.121 s".to_string(),
+                "9 N/m".to_string()
+            ]
+        );
+        assert_eq!(pascals(12_345.0), "12.3 kPa");
+        assert_eq!(pascals(-512.4), "-512 Pa");
     }
 }

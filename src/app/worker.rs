@@ -48,6 +48,11 @@ pub struct Frame {
     pub water_level: f64,
     /// `ρ g`, N/m³.
     pub weight_density: f64,
+    /// `ρ`, kg/m³.
+    pub density: f64,
+    /// The wedge's downward speed at the still-water level, m/s, once it
+    /// got there (the pressure scale `½ρV²` of the panel's probe figures).
+    pub impact_velocity: Option<f64>,
     /// The last step's statistics.
     pub last: Option<StepStats>,
     /// The live settings in force.
@@ -86,6 +91,8 @@ impl Frame {
             n0: sim.constants().number_density.n0,
             water_level: run.water_level(),
             weight_density: sim.fluid().density * sim.fluid().gravity.length(),
+            density: sim.fluid().density,
+            impact_velocity: run.impact_velocity(),
             last: run.last_stats().copied(),
             live: sim.live_settings(),
             removed_fluid: sim.removed_fluid(),
@@ -121,6 +128,8 @@ impl Frame {
         // A rebuild may bring another case's water.
         self.water_level = run.water_level();
         self.weight_density = sim.fluid().density * sim.fluid().gravity.length();
+        self.density = sim.fluid().density;
+        self.impact_velocity = run.impact_velocity();
         self.last = run.last_stats().copied();
         self.live = sim.live_settings();
         self.removed_fluid = sim.removed_fluid();
