@@ -361,6 +361,11 @@ fn wedge_section(ui: &mut egui::Ui, p: &mut PanelParams, state: &mut PanelState)
                         .suffix(" m/s"),
                 );
             }
+            let frame = p.run.frame();
+            let gravity = frame.weight_density / frame.density;
+            if let Some(text) = drop_expectation(d, gravity, frame.density) {
+                ui.label(text);
+            }
             if ui
                 .add(egui::Button::new("⬇ Drop").min_size(egui::vec2(120.0, 28.0)))
                 .on_hover_text("Rebuild the scene with this wedge and release it")
@@ -896,6 +901,37 @@ fn pressure_scale(
     }
 }
 
+/// What the drop set in the panel should give, for a lecture's "what do
+/// we expect?": the entry speed (`√(2gh)` in free fall, air and the
+/// carriage's friction neglected), `q = ½ρV²`, and up to 45° of deadrise
+/// Wagner's constant-speed peak pressure `Cp_max q` (a small-deadrise
+/// theory; a free-falling wedge slows as it enters, so its pressures fall
+/// below this). `None` for a fixed wedge or one that starts at rest.
+fn drop_expectation(d: &DropRequest, gravity: f64, density: f64) -> Option<String> {
+    let speed = match d.motion {
+        MotionType::FreeFall => (2.0 * gravity * d.drop_height.max(0.0)).sqrt(),
+        MotionType::ConstantVelocity => d.velocity,
+        MotionType::Fixed => return None,
+    };
+    if speed <= 0.0 {
+        return None;
+    }
+    let q = 0.5 * density * speed * speed;
+    let how = match d.motion {
+        MotionType::FreeFall => format!("hits the water at √(2gh) = {speed:.2} m/s"),
+        _ => format!("enters at {speed:.2} m/s"),
+    };
+    let mut text = format!("{how}; q = ½ρV² = {}", pascals(q));
+    if d.deadrise_deg <= 45.0 {
+        let cp = crate::validation::wagner_cp_theory(d.deadrise_deg.to_radians());
+        text.push_str(&format!(
+            "; Wagner's peak Cp {cp:.2}, {} (constant speed)",
+            pascals(cp * q)
+        ));
+    }
+    Some(text)
+}
+
 /// A pressure in Pa, or kPa from 1 kPa up, to three figures.
 fn pascals(p: f64) -> String {
     if p.abs() >= 1e4 {
@@ -1353,6 +1389,43 @@ mod tests {
             Some((9810.0 * 0.6, "ρgH"))
         );
         assert_eq!(pressure_scale(false, None, 1000.0, 9810.0, 0.0), None);
+    }
+
+    #[test]
+    fn the_panel_says_what_a_drop_should_give() {
+        let mut d = DropRequest {
+            deadrise_deg: 45.0,
+            drop_height: 0.05,
+            mass_per_metre: 36.0,
+            breadth: 0.4,
+            motion: MotionType::FreeFall,
+            velocity: 1.0,
+        };
+        // The source paper's drop: 0.99 m/s, q = ρgh = 490.5 Pa, Wagner's 2.47 q.
+        assert_eq!(
+            drop_expectation(&d, 9.81, 1000.0).unwrap(),
+            "hits the water at √(2gh) = 0.99 m/s; q = ½ρV² = 491 Pa; \
+             Wagner's peak Cp 2.47, 1.21 kPa (constant speed)"
+        );
+        d.deadrise_deg = 60.0;
+        assert_eq!(
+            drop_expectation(&d, 9.81, 1000.0).unwrap(),
+            "hits the water at √(2gh) = 0.99 m/s; q = ½ρV² = 491 Pa"
+        );
+        d.motion = MotionType::ConstantVelocity;
+        d.deadrise_deg = 30.0;
+        assert!(
+            drop_expectation(&d, 9.81, 1000.0)
+                .unwrap()
+                .starts_with("enters at 1.00 m/s; q = ½ρV² = 500 Pa; Wagner's peak Cp 7.40")
+        );
+        d.velocity = 0.0;
+        assert_eq!(drop_expectation(&d, 9.81, 1000.0), None);
+        d.motion = MotionType::Fixed;
+        assert_eq!(drop_expectation(&d, 9.81, 1000.0), None);
+        d.motion = MotionType::FreeFall;
+        d.drop_height = 0.0;
+        assert_eq!(drop_expectation(&d, 9.81, 1000.0), None);
     }
 
     #[test]
