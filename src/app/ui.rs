@@ -23,7 +23,8 @@ use super::worker::RunHandle;
 use super::{DropRequest, SceneRebuilt, SimClock, SimCommand, SimRun, SimStatus};
 use crate::case::{CaseFile, InitialPressure, MotionType};
 use crate::mps::{
-    BodyFace, LaplacianModel, LiveSettings, PressureSource, SurfaceCondition, SurfaceDetection,
+    BodyFace, BodyMotion, LaplacianModel, LiveSettings, PressureSource, SurfaceCondition,
+    SurfaceDetection,
 };
 use crate::run::Run;
 use crate::signal::{
@@ -932,6 +933,17 @@ fn drop_expectation(d: &DropRequest, gravity: f64, density: f64) -> Option<Strin
     Some(text)
 }
 
+/// `values` at the sample nearest `t` (`times` ascending); 0 for none.
+fn value_at(times: &[f64], values: &[f64], t: f64) -> f64 {
+    let k = times.partition_point(|&x| x < t);
+    let nearest = match (k.checked_sub(1), times.get(k)) {
+        (Some(before), Some(&after)) if t - times[before] < after - t => before,
+        (Some(before), None) => before,
+        _ => k,
+    };
+    values.get(nearest).copied().unwrap_or(0.0)
+}
+
 /// A pressure in Pa, or kPa from 1 kPa up, to three figures.
 fn pascals(p: f64) -> String {
     if p.abs() >= 1e4 {
@@ -944,19 +956,26 @@ fn pascals(p: f64) -> String {
 }
 
 /// One row of the panel's probe figures: the name, the largest moving
-/// mean and its time, and the noise beside it; for a pressure also in
-/// `scale` (see [`pressure_scale`]), for a force (`unit` "N/m") in N/m.
+/// mean and its time, and the noise beside it; for a pressure the peak in
+/// Pa and in `scale` (see [`pressure_scale`]) and the noise in `scale`
+/// (Pa without one), for a force (`unit` "N/m") both in N/m.
 fn figure_row(name: &str, unit: &str, f: &NoiseFigure, scale: Option<(f64, &str)>) -> [String; 4] {
     let value = |x: f64| match (unit, scale) {
         ("Pa", Some((s, label))) => format!("{} ({:.2} {label})", pascals(x), x / s),
         ("Pa", None) => pascals(x),
         _ => format!("{x:.0} {unit}"),
     };
+    // The noise in the scale alone where there is one: the row has to fit
+    // the panel's width, and the peak beside it gives the pascals.
+    let noise = match (unit, scale) {
+        ("Pa", Some((s, label))) => format!("{:.2} {label}", f.noise / s),
+        _ => value(f.noise),
+    };
     [
         name.to_string(),
         value(f.smoothed_max),
         format!("{:.3} s", f.time_of_smoothed_max),
-        value(f.noise),
+        noise,
     ]
 }
 
@@ -979,6 +998,18 @@ fn probe_figures(
         frame.water_level,
     );
     let h = run.history();
+    // A falling wedge speeds up until the force passes its weight (the
+    // paper's 36 kg/m drop: 0.99 m/s at impact, 1.1-1.25 m/s as the root
+    // passes the probes): its peaks are also given over the q of its speed
+    // at each peak's time, the speed Wagner's theory takes.
+    let falling = frame
+        .body
+        .as_ref()
+        .is_some_and(|b| matches!(b.motion, BodyMotion::FreeFall { .. }))
+        && matches!(scale, Some((_, "q")));
+    let speeds = falling
+        .then(|| h.column("wedge_v").map(|c| column_series(run, c)))
+        .flatten();
     let force = h.column("wedge_fy").map(|c| {
         let (times, values) = column_series(run, c);
         noise_figure(&times, &values, window)
@@ -992,34 +1023,63 @@ fn probe_figures(
         Some((s, label)) => format!("; {label} = {} (H the still water's depth)", pascals(s)),
         None => String::new(),
     };
+    let then_note = if speeds.is_some() {
+        "; the last column over ½ρV² at the wedge's speed then, as Wagner's Cp is"
+    } else {
+        ""
+    };
     ui.label(format!(
-        "Peak of the {:.1} ms mean, when, and noise (RMS of raw minus the mean){scale_note}",
+        "Peak of the {:.1} ms mean, when, and noise (RMS of raw minus the mean){scale_note}\
+         {then_note}",
         window * 1e3
     ));
+    let headings: &[&str] = if speeds.is_some() {
+        &["", "peak", "at", "noise", "p/½ρV² then"]
+    } else {
+        &["", "peak", "at", "noise"]
+    };
     egui::Grid::new("probe_figures")
         .striped(true)
-        .num_columns(4)
+        .num_columns(headings.len())
         .show(ui, |ui| {
-            for heading in ["", "peak", "at", "noise"] {
-                ui.label(egui::RichText::new(heading).strong());
+            for heading in headings {
+                ui.label(egui::RichText::new(*heading).strong());
             }
             ui.end_row();
+            let density = frame.density;
+            let then = |f: &NoiseFigure| {
+                speeds.as_ref().map(|(times, v)| {
+                    let speed = -value_at(times, v, f.time_of_smoothed_max);
+                    if speed > 0.0 {
+                        format!(
+                            "{:.2} at {speed:.2} m/s",
+                            f.smoothed_max / (0.5 * density * speed * speed)
+                        )
+                    } else {
+                        "–".to_string()
+                    }
+                })
+            };
             let rows = figures
                 .iter()
                 .enumerate()
-                .map(|(k, (name, f))| (probe_colour(k), figure_row(name, "Pa", f, scale)));
+                .map(|(k, (name, f))| (probe_colour(k), figure_row(name, "Pa", f, scale), then(f)));
             let force_row = force.map(|f| {
                 (
                     ui.visuals().text_color(),
                     figure_row("force", "N/m", &f, None),
+                    None,
                 )
             });
-            for (colour, row) in rows.chain(force_row) {
+            for (colour, row, then) in rows.chain(force_row) {
                 let [name, peak, at, noise] = row;
                 ui.colored_label(colour, name);
                 ui.label(peak);
                 ui.label(at);
                 ui.label(noise);
+                if let Some(then) = then {
+                    ui.label(then);
+                }
                 ui.end_row();
             }
         });
@@ -1392,6 +1452,18 @@ mod tests {
     }
 
     #[test]
+    fn the_speed_then_is_the_nearest_sample() {
+        let times = [0.0, 0.1, 0.2, 0.3];
+        let v = [-1.0, -1.1, -1.2, -1.3];
+        assert_eq!(value_at(&times, &v, 0.14), -1.1);
+        assert_eq!(value_at(&times, &v, 0.16), -1.2);
+        assert_eq!(value_at(&times, &v, 0.2), -1.2);
+        assert_eq!(value_at(&times, &v, -1.0), -1.0);
+        assert_eq!(value_at(&times, &v, 9.0), -1.3);
+        assert_eq!(value_at(&[], &[], 0.1), 0.0);
+    }
+
+    #[test]
     fn the_panel_says_what_a_drop_should_give() {
         let mut d = DropRequest {
             deadrise_deg: 45.0,
@@ -1443,10 +1515,11 @@ mod tests {
                 "P1".to_string(),
                 "3.30 kPa (6.73 q)".to_string(),
                 "0.121 s".to_string(),
-                "59 Pa (0.12 q)".to_string()
+                "0.12 q".to_string()
             ]
         );
         assert_eq!(figure_row("P1", "Pa", &f, None)[1], "3.30 kPa");
+        assert_eq!(figure_row("P1", "Pa", &f, None)[3], "59 Pa");
         let force = NoiseFigure {
             noise: 8.7,
             smoothed_max: 672.8,
