@@ -1030,6 +1030,7 @@ impl Simulation {
             &p.position,
             &p.number_density,
             &self.neighbours,
+            near,
             segments,
             &self.constants,
             &s,
