@@ -1009,6 +1009,7 @@ mod tests {
                 max: values.iter().copied().fold(f64::NEG_INFINITY, f64::max),
                 time_of_max: 0.0,
                 noise: None,
+                wedge_speed_at_smoothed_max: None,
             }
         };
         let summary = Summary {

@@ -12,7 +12,7 @@ use serde::{Deserialize, Serialize};
 use crate::case::{CaseError, CaseFile, build_scene};
 use crate::mps::probes::Probe;
 use crate::mps::{ParticleKind, SimError, Simulation, StepStats};
-use crate::signal::{NoiseFigure, noise_figure};
+use crate::signal::{NoiseFigure, noise_figure, value_at};
 use crate::vtk;
 
 /// Why a run could not start or go on.
@@ -132,6 +132,12 @@ pub struct ProbeExtremes {
     /// of the moving mean, in the column's unit.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub noise: Option<NoiseFigure>,
+    /// For a pressure in a scene with a wedge: the wedge's downward speed,
+    /// m/s, at `noise.time_of_smoothed_max` (the speed Wagner's `Cp` takes:
+    /// a falling wedge speeds up after contact until the water's force
+    /// passes its weight, docs/pressure.md).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub wedge_speed_at_smoothed_max: Option<f64>,
 }
 
 /// Whether a column is a pressure or a force, whose noise the summary reports.
@@ -339,6 +345,7 @@ impl Run {
                 max: f64::NEG_INFINITY,
                 time_of_max: 0.0,
                 noise: None,
+                wedge_speed_at_smoothed_max: None,
             })
             .collect();
         let wedge = sim.body().map(|b| WedgeTracker {
@@ -759,6 +766,10 @@ impl Run {
         let rows = &self.history.rows;
         let times: Vec<f64> = rows.iter().map(|r| r[0]).collect();
         let window = self.case.output.noise_window;
+        let speeds: Option<Vec<f64>> = self
+            .wedge
+            .and(self.history.column("wedge_v"))
+            .map(|c| rows.iter().map(|r| -r[c]).collect());
         self.extremes
             .iter()
             .enumerate()
@@ -766,7 +777,13 @@ impl Run {
                 let mut e = e.clone();
                 if is_noisy_quantity(&e.column) {
                     let values: Vec<f64> = rows.iter().map(|r| r[k + 1]).collect();
-                    e.noise = Some(noise_figure(&times, &values, window));
+                    let figure = noise_figure(&times, &values, window);
+                    if e.column.ends_with("[Pa]") {
+                        e.wedge_speed_at_smoothed_max = speeds
+                            .as_ref()
+                            .map(|v| value_at(&times, v, figure.time_of_smoothed_max));
+                    }
+                    e.noise = Some(figure);
                 }
                 e
             })

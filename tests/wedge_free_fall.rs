@@ -206,5 +206,33 @@ fn drop_reaches_half_a_second_and_summarises_peaks() {
             (csv_peak - peak).abs() <= 1e-8 * peak.abs(),
             "{name}: summary peak {peak} Pa, probes.csv peak {csv_peak} Pa"
         );
+        // The wedge's speed at the smoothed peak is the record's at that
+        // row; the 36 kg/m wedge is still speeding up when the spray root
+        // passes P1 (its weight exceeds the water's force for ~40 ms).
+        let smoothed_at = number(&e["noise"], "time_of_smoothed_max");
+        let speed = number(e, "wedge_speed_at_smoothed_max");
+        let v = run.column("wedge_v");
+        let row = run
+            .rows
+            .iter()
+            .min_by(|a, b| {
+                (a[0] - smoothed_at)
+                    .abs()
+                    .total_cmp(&(b[0] - smoothed_at).abs())
+            })
+            .expect("rows");
+        // probes.csv holds ten significant figures.
+        assert!(
+            (speed + row[v]).abs() <= 1e-8 * speed.abs(),
+            "{name}: the speed at {smoothed_at} s: {speed} m/s, probes.csv {}",
+            -row[v]
+        );
+        println!("{name}: smoothed peak at {smoothed_at:.4} s, the wedge at {speed:.3} m/s");
+        if name == "P1" {
+            assert!(
+                speed > impact,
+                "P1's peak at {speed} m/s, slower than the impact's {impact}"
+            );
+        }
     }
 }

@@ -29,6 +29,7 @@ use crate::mps::{
 use crate::run::Run;
 use crate::signal::{
     NoiseFigure, effective_width, figure_of_smoothed, min_max_points, moving_mean, noise_figure,
+    value_at,
 };
 
 /// Runs of rows each plotted line is cut into (each drawn as its lowest and
@@ -933,17 +934,6 @@ fn drop_expectation(d: &DropRequest, gravity: f64, density: f64) -> Option<Strin
     Some(text)
 }
 
-/// `values` at the sample nearest `t` (`times` ascending); 0 for none.
-fn value_at(times: &[f64], values: &[f64], t: f64) -> f64 {
-    let k = times.partition_point(|&x| x < t);
-    let nearest = match (k.checked_sub(1), times.get(k)) {
-        (Some(before), Some(&after)) if t - times[before] < after - t => before,
-        (Some(before), None) => before,
-        _ => k,
-    };
-    values.get(nearest).copied().unwrap_or(0.0)
-}
-
 /// A pressure in Pa, or kPa from 1 kPa up, to three figures.
 fn pascals(p: f64) -> String {
     if p.abs() >= 1e4 {
@@ -1449,18 +1439,6 @@ mod tests {
             Some((9810.0 * 0.6, "ρgH"))
         );
         assert_eq!(pressure_scale(false, None, 1000.0, 9810.0, 0.0), None);
-    }
-
-    #[test]
-    fn the_speed_then_is_the_nearest_sample() {
-        let times = [0.0, 0.1, 0.2, 0.3];
-        let v = [-1.0, -1.1, -1.2, -1.3];
-        assert_eq!(value_at(&times, &v, 0.14), -1.1);
-        assert_eq!(value_at(&times, &v, 0.16), -1.2);
-        assert_eq!(value_at(&times, &v, 0.2), -1.2);
-        assert_eq!(value_at(&times, &v, -1.0), -1.0);
-        assert_eq!(value_at(&times, &v, 9.0), -1.3);
-        assert_eq!(value_at(&[], &[], 0.1), 0.0);
     }
 
     #[test]
