@@ -886,9 +886,9 @@ fn raw_and_smoothed(
 
 /// The scale the panel gives probe pressures in beside pascals: `½ρV²`
 /// (`q`) of the wedge's impact speed `V` once it has reached the water
-/// moving, else `ρgH` of the still water (`H` its depth: a tank, a dam
-/// break's column, a wedge held still or not yet in the water); `None`
-/// without water.
+/// moving, else `ρgH`, `H` the water's height at the start (a tank's
+/// depth, a dam break's column; also for a wedge held still or not yet in
+/// the water); `None` without water.
 fn pressure_scale(
     wedge: bool,
     impact_velocity: Option<f64>,
@@ -1010,7 +1010,10 @@ fn probe_figures(
             pascals(s),
             frame.impact_velocity.unwrap_or(0.0)
         ),
-        Some((s, label)) => format!("; {label} = {} (H the still water's depth)", pascals(s)),
+        Some((s, label)) => format!(
+            "; {label} = {} (H the water's height at the start)",
+            pascals(s)
+        ),
         None => String::new(),
     };
     let then_note = if speeds.is_some() {
