@@ -907,8 +907,10 @@ fn pressure_scale(
 /// we expect?": the entry speed (`√(2gh)` in free fall, air and the
 /// carriage's friction neglected), `q = ½ρV²`, and up to 45° of deadrise
 /// Wagner's constant-speed peak pressure `Cp_max q` (a small-deadrise
-/// theory; a free-falling wedge slows as it enters, so its pressures fall
-/// below this). `None` for a fixed wedge or one that starts at rest.
+/// theory). A free-falling wedge's speed changes as it enters (the paper's
+/// light wedge speeds up for some 40 ms, until the water's force passes its
+/// weight), so the probe table also gives each peak over the `q` of the
+/// speed then. `None` for a fixed wedge or one that starts at rest.
 fn drop_expectation(d: &DropRequest, gravity: f64, density: f64) -> Option<String> {
     let speed = match d.motion {
         MotionType::FreeFall => (2.0 * gravity * d.drop_height.max(0.0)).sqrt(),
