@@ -189,6 +189,15 @@ pub fn wagner_cp_theory(deadrise: f64) -> f64 {
     (FRAC_PI_2 / deadrise.tan()).powi(2)
 }
 
+/// Wagner's pressure coefficient at the keel, the outer solution's
+/// `2 ċ/V = π cot β`: at constant speed a face point's pressure, after the
+/// spray root has passed it, tends to it. It exceeds the root's
+/// [`wagner_cp_theory`] above 38.1° of deadrise (`cot β < 4/π`): 3.14
+/// against 2.47 at 45°, 5.44 against 7.40 at 30°.
+pub fn wagner_keel_cp_theory(deadrise: f64) -> f64 {
+    PI / deadrise.tan()
+}
+
 /// The force coefficient `F/(ρ V³ t)` of a wedge entering at constant speed
 /// in the modified Logvinovich model (MLM; Korobkin 2004, "Analytical
 /// models of water impact", Eur. J. Appl. Math. 15), β the deadrise (rad).
@@ -267,12 +276,55 @@ pub fn wagner_composite_pressure(
     t: f64,
     k: f64,
 ) -> f64 {
-    if t <= 0.0 {
+    wagner_entry_pressure(deadrise, Entry::constant(speed, t), density, x, k)
+}
+
+/// A wedge's entry at one instant, for Wagner's solution with a speed that
+/// changes (a free fall): its downward speed `V` (m/s), its rate `dV/dt`
+/// (m/s², positive while it speeds up) and the keel's depth below the
+/// still-water level `h` (m).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Entry {
+    /// Downward speed, m/s.
+    pub speed: f64,
+    /// `dV/dt`, m/s².
+    pub acceleration: f64,
+    /// Keel depth below the still-water level, m.
+    pub penetration: f64,
+}
+
+impl Entry {
+    /// Constant speed `V`, `t` s after contact: `h = V t`.
+    pub fn constant(speed: f64, t: f64) -> Entry {
+        Entry {
+            speed,
+            acceleration: 0.0,
+            penetration: speed * t,
+        }
+    }
+
+    /// The wetted half-width `c = (π/2) h cot β` and its rate
+    /// `ċ = (π/2) V cot β` (Wagner's, for any history of `V`).
+    pub fn wetted(&self, deadrise: f64) -> (f64, f64) {
+        (
+            FRAC_PI_2 * self.penetration / deadrise.tan(),
+            wagner_width_slope(self.speed, deadrise),
+        )
+    }
+}
+
+/// [`wagner_composite_pressure`] for an entry whose speed changes: the
+/// flat plate's potential `φ = −V √(c² − x²)` gives the outer pressure
+/// `−ρ ∂φ/∂t = ρ (V c ċ / √(c² − x²) + V̇ √(c² − x²))`, the second term the
+/// added mass's share (negative while the wedge slows); the jet root takes
+/// the instant's `ċ`, and `δ = h tanβ/4` as before. At constant speed it is
+/// the constant-speed composite.
+pub fn wagner_entry_pressure(deadrise: f64, entry: Entry, density: f64, x: f64, k: f64) -> f64 {
+    if entry.penetration <= 0.0 {
         return 0.0;
     }
-    let c_dot = wagner_width_slope(speed, deadrise);
-    let c = c_dot * t;
-    let delta = speed * t * deadrise.tan() / 4.0;
+    let (c, c_dot) = entry.wetted(deadrise);
+    let delta = entry.penetration * deadrise.tan() / 4.0;
     // τ from (x − c)/δ: u = ln τ, and τ + 4√τ + ln τ rises with u.
     let target = k - PI * (x - c) / delta;
     // Far out on the jet τ underflows: the pressure there is 0.
@@ -290,9 +342,21 @@ pub fn wagner_composite_pressure(
     if x >= c {
         return inner;
     }
-    let outer = density * speed * c * c_dot / (c * c - x * x).sqrt();
+    let half_chord = (c * c - x * x).sqrt();
+    let outer = density * (entry.speed * c * c_dot / half_chord + entry.acceleration * half_chord);
     let common = 2.0 * density * c_dot * c_dot * (delta / (PI * (c - x))).sqrt();
     outer + inner - common
+}
+
+/// Wagner's vertical force on a wedge whose speed changes, N/m: the
+/// flat plate's added mass `m = ρ π c²/2` gives `F = d(m V)/dt =
+/// ρ π c ċ V + ρ π c² V̇ / 2`; at constant speed Wagner's `(π³/4) cot²β ρ V³ t`.
+pub fn wagner_entry_force(deadrise: f64, entry: Entry, density: f64) -> f64 {
+    if entry.penetration <= 0.0 {
+        return 0.0;
+    }
+    let (c, c_dot) = entry.wetted(deadrise);
+    density * PI * (c * c_dot * entry.speed + 0.5 * c * c * entry.acceleration)
 }
 
 /// What a face probe `distance` (m) along the face from the keel reads of
@@ -313,6 +377,27 @@ pub fn wagner_probe_reading(
     t: f64,
     k: f64,
 ) -> f64 {
+    wagner_entry_probe_reading(
+        deadrise,
+        Entry::constant(speed, t),
+        density,
+        (l0, radius),
+        distance,
+        k,
+    )
+}
+
+/// [`wagner_probe_reading`] of [`wagner_entry_pressure`]: what a face probe
+/// reads of Wagner's pressure for an entry whose speed changes;
+/// `(l0, radius)` the spacing and the probe's reach.
+pub fn wagner_entry_probe_reading(
+    deadrise: f64,
+    entry: Entry,
+    density: f64,
+    (l0, radius): (f64, f64),
+    distance: f64,
+    k: f64,
+) -> f64 {
     let first = ((distance - radius) / l0).floor().max(0.0) as usize;
     let last = ((distance + radius) / l0).ceil().max(0.0) as usize;
     let (mut sum, mut weights) = (0.0, 0.0);
@@ -321,7 +406,7 @@ pub fn wagner_probe_reading(
         let w = crate::mps::probes::probe_weight((along - distance).abs(), radius);
         if w > 0.0 {
             let x = along * deadrise.cos();
-            sum += w * wagner_composite_pressure(deadrise, speed, density, x, t, k);
+            sum += w * wagner_entry_pressure(deadrise, entry, density, x, k);
             weights += w;
         }
     }
@@ -884,6 +969,59 @@ mod tests {
             // On the jet, beyond the root, it falls towards 0.
             assert!(p(c + 30.0 * delta) < 0.05 * peak);
         }
+    }
+
+    /// Wagner with a speed that changes: at constant speed it is the
+    /// constant-speed solution; a rate `V̇` adds the added mass's
+    /// `ρ V̇ √(c² − x²)` inside the wetted width (nothing on the jet) and
+    /// `ρ π c² V̇ / 2` to the force, whose other part is the outer
+    /// pressure's integral `ρ π c ċ V`.
+    #[test]
+    fn wagner_with_a_changing_speed_adds_the_added_mass_term() {
+        let (beta, rho) = (45f64.to_radians(), 1000.0);
+        let steady = Entry::constant(1.2, 0.03);
+        let wagner = wagner_force_theory(beta) * rho * 1.2f64.powi(3) * 0.03;
+        assert!((wagner_entry_force(beta, steady, rho) / wagner - 1.0).abs() < 1e-12);
+        let x = 0.02;
+        assert!(
+            (wagner_entry_pressure(beta, steady, rho, x, WAGNER_ROOT_AT_C)
+                / wagner_composite_pressure(beta, 1.2, rho, x, 0.03, WAGNER_ROOT_AT_C)
+                - 1.0)
+                .abs()
+                < 1e-12
+        );
+        let speeding = Entry {
+            acceleration: 5.0,
+            ..steady
+        };
+        let (c, _) = steady.wetted(beta);
+        for x in [0.0, 0.3 * c, 0.9 * c] {
+            let added = wagner_entry_pressure(beta, speeding, rho, x, WAGNER_ROOT_AT_C)
+                - wagner_entry_pressure(beta, steady, rho, x, WAGNER_ROOT_AT_C);
+            let expected = rho * 5.0 * (c * c - x * x).sqrt();
+            assert!(
+                (added / expected - 1.0).abs() < 1e-9,
+                "x {x}: {added} against {expected}"
+            );
+        }
+        let on_the_jet = 1.01 * c;
+        assert_eq!(
+            wagner_entry_pressure(beta, speeding, rho, on_the_jet, WAGNER_ROOT_AT_C),
+            wagner_entry_pressure(beta, steady, rho, on_the_jet, WAGNER_ROOT_AT_C)
+        );
+        let force_added =
+            wagner_entry_force(beta, speeding, rho) - wagner_entry_force(beta, steady, rho);
+        assert!((force_added / (rho * PI * c * c * 5.0 / 2.0) - 1.0).abs() < 1e-12);
+        // Not in the water yet: nothing.
+        let dry = Entry {
+            penetration: 0.0,
+            ..steady
+        };
+        assert_eq!(
+            wagner_entry_pressure(beta, dry, rho, 0.0, WAGNER_ROOT_AT_C),
+            0.0
+        );
+        assert_eq!(wagner_entry_force(beta, dry, rho), 0.0);
     }
 
     /// The face probes' noise figure, applied to Wagner's own pressure:

@@ -19,7 +19,7 @@ use egui_plot::{ColorConflictHandling, Legend, Line, LineStyle, Plot, PlotPoints
 use super::render::{
     COLOUR_BAR_HEIGHT, ColourField, ColourSettings, SceneView, SoftwareRenderer, viridis,
 };
-use super::worker::RunHandle;
+use super::worker::{FallingTheory, RunHandle};
 use super::{DropRequest, SceneRebuilt, SimClock, SimCommand, SimRun, SimStatus};
 use crate::case::{CaseFile, InitialPressure, MotionType};
 use crate::mps::{
@@ -98,6 +98,8 @@ pub struct PanelState {
     /// The solver thread's answer to the last VTK start: a message to
     /// show, or the error that stopped it.
     vtk_reply: Option<Mutex<Receiver<VtkReply>>>,
+    /// Wagner's solution along a free fall's record, grown each frame.
+    falling: FallingTheory,
 }
 
 impl PanelState {
@@ -131,6 +133,7 @@ impl PanelState {
             case_surface: None,
             keep_live: false,
             vtk_reply: None,
+            falling: FallingTheory::default(),
         };
         state.sync(run, true);
         state
@@ -316,7 +319,7 @@ fn panel_system(
                 solver_section(ui, &mut p, &mut state);
                 view_section(ui, &mut p);
                 status_section(ui, &p, &state);
-                plots_section(ui, &p.run.0);
+                plots_section(ui, &p.run.0, &mut state.falling);
                 files_section(ui, &mut p, &mut state);
             });
         });
@@ -906,8 +909,9 @@ fn pressure_scale(
 /// What the drop set in the panel should give, for a lecture's "what do
 /// we expect?": the entry speed (`√(2gh)` in free fall, air and the
 /// carriage's friction neglected), `q = ½ρV²`, and up to 45° of deadrise
-/// Wagner's constant-speed peak pressure `Cp_max q` (a small-deadrise
-/// theory). A free-falling wedge's speed changes as it enters (the paper's
+/// Wagner's constant-speed peak pressure (a small-deadrise theory): the
+/// root's `Cp_max q`, and above 38° also the larger `π cot β q` the face
+/// tends to behind the root. A free-falling wedge's speed changes as it enters (the paper's
 /// light wedge speeds up for some 40 ms, until the water's force passes its
 /// weight), so the probe table also gives each peak over the `q` of the
 /// speed then. `None` for a fixed wedge or one that starts at rest.
@@ -927,11 +931,23 @@ fn drop_expectation(d: &DropRequest, gravity: f64, density: f64) -> Option<Strin
     };
     let mut text = format!("{how}; q = ½ρV² = {}", pascals(q));
     if d.deadrise_deg <= 45.0 {
-        let cp = crate::validation::wagner_cp_theory(d.deadrise_deg.to_radians());
-        text.push_str(&format!(
-            "; Wagner's peak Cp {cp:.2}, {} (constant speed)",
-            pascals(cp * q)
-        ));
+        let deadrise = d.deadrise_deg.to_radians();
+        let root = crate::validation::wagner_cp_theory(deadrise);
+        let keel = crate::validation::wagner_keel_cp_theory(deadrise);
+        if keel > root {
+            // Above 38° the face's pressure behind the root tends to more
+            // than the root's own peak.
+            text.push_str(&format!(
+                "; Wagner (constant speed): Cp {root:.2} at the spray root, up to {keel:.2} \
+                 behind it, {}",
+                pascals(keel * q)
+            ));
+        } else {
+            text.push_str(&format!(
+                "; Wagner's peak Cp {root:.2}, {} (constant speed)",
+                pascals(root * q)
+            ));
+        }
     }
     Some(text)
 }
@@ -1080,11 +1096,18 @@ fn probe_figures(
         });
 }
 
-fn plots_section(ui: &mut egui::Ui, run: &RunHandle) {
+fn plots_section(ui: &mut egui::Ui, run: &RunHandle, falling: &mut FallingTheory) {
     egui::CollapsingHeader::new("Plots")
         .default_open(true)
         .show(ui, |ui| {
             let h = run.history();
+            let frame = run.frame();
+            falling.update(
+                frame.generation,
+                run.case(),
+                h,
+                (frame.l0, frame.water_level),
+            );
             // The window summary.json's noise figure uses: wider where the
             // steps are longer than the case's window (Live's 4 ms steps: 8 ms).
             let times: Vec<f64> = h.rows.iter().map(|r| r[0]).collect();
@@ -1102,12 +1125,24 @@ fn plots_section(ui: &mut egui::Ui, run: &RunHandle) {
                     "Probe pressure [Pa] vs t [s]: raw (faint) and its {:.1} ms moving mean",
                     window * 1e3
                 ));
-                let wagner = run.wagner();
-                if !wagner.is_empty() {
+                // Wagner's curves: once per run for a constant-speed entry,
+                // along the record for a free fall.
+                let wagner = if run.wagner().is_empty() {
+                    &falling.probes[..]
+                } else {
+                    run.wagner()
+                };
+                if !run.wagner().is_empty() {
                     ui.label(
                         "dashed: Wagner's composite solution (1932), read as the probe reads, \
                          to the chine; on the force, Wagner's (orange) and the modified \
                          Logvinovich model's (green)",
+                    );
+                } else if !falling.force.is_empty() {
+                    ui.label(
+                        "dashed: Wagner's composite solution (1932) at this fall's own depth, \
+                         speed and its rate (the added mass's term with it), read as the \
+                         probe reads, to the chine; on the force, Wagner's (orange)",
                     );
                 }
                 let buckets = plot_runs(ui.available_width());
@@ -1169,7 +1204,10 @@ fn plots_section(ui: &mut egui::Ui, run: &RunHandle) {
                     if let Some(c) = h.column(prefix) {
                         ui.label(title);
                         let buckets = plot_runs(ui.available_width());
-                        let theory = run.force_theory();
+                        let mut theory = run.force_theory().to_vec();
+                        if theory.is_empty() && !falling.force.is_empty() {
+                            theory.push(("Wagner", falling.force.clone()));
+                        }
                         Plot::new(prefix).height(100.0).show(ui, |plot| {
                             if prefix == "wedge_fy" {
                                 raw_and_smoothed(plot, run, c, prefix, 0, (window, buckets));
@@ -1456,11 +1494,13 @@ mod tests {
             motion: MotionType::FreeFall,
             velocity: 1.0,
         };
-        // The source paper's drop: 0.99 m/s, q = ρgh = 490.5 Pa, Wagner's 2.47 q.
+        // The source paper's drop: 0.99 m/s, q = ρgh = 490.5 Pa; at 45° the
+        // face's Wagner pressure behind the root (π cot β = 3.14 q) exceeds
+        // the root's (2.47 q).
         assert_eq!(
             drop_expectation(&d, 9.81, 1000.0).unwrap(),
             "hits the water at √(2gh) = 0.99 m/s; q = ½ρV² = 491 Pa; \
-             Wagner's peak Cp 2.47, 1.21 kPa (constant speed)"
+             Wagner (constant speed): Cp 2.47 at the spray root, up to 3.14 behind it, 1.54 kPa"
         );
         d.deadrise_deg = 60.0;
         assert_eq!(
