@@ -124,6 +124,22 @@ pub struct DropRequest {
     pub velocity: f64,
 }
 
+impl Default for DropRequest {
+    /// The source paper's drop: a 45° wedge 0.4 m across, 36 kg/m, released
+    /// with its keel 0.05 m above the water (1 m/s if switched to a
+    /// constant-speed entry).
+    fn default() -> Self {
+        DropRequest {
+            deadrise_deg: 45.0,
+            drop_height: 0.05,
+            mass_per_metre: 36.0,
+            breadth: 0.4,
+            motion: MotionType::FreeFall,
+            velocity: 1.0,
+        }
+    }
+}
+
 /// Commands to the simulation, from the panel or a test.
 #[derive(Message, Clone, Debug)]
 pub enum SimCommand {

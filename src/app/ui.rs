@@ -106,14 +106,7 @@ impl PanelState {
     /// The panel's values for a run.
     pub fn from_run(run: &RunHandle) -> Self {
         let mut state = Self {
-            drop: DropRequest {
-                deadrise_deg: 45.0,
-                drop_height: 0.05,
-                mass_per_metre: 36.0,
-                breadth: 0.4,
-                motion: MotionType::FreeFall,
-                velocity: 1.0,
-            },
+            drop: DropRequest::default(),
             live: run.frame().live,
             l0: 0.0,
             radius_number_density: 0.0,
@@ -1486,14 +1479,7 @@ mod tests {
 
     #[test]
     fn the_panel_says_what_a_drop_should_give() {
-        let mut d = DropRequest {
-            deadrise_deg: 45.0,
-            drop_height: 0.05,
-            mass_per_metre: 36.0,
-            breadth: 0.4,
-            motion: MotionType::FreeFall,
-            velocity: 1.0,
-        };
+        let mut d = DropRequest::default();
         // The source paper's drop: 0.99 m/s, q = ρgh = 490.5 Pa; at 45° the
         // face's Wagner pressure behind the root (π cot β = 3.14 q) exceeds
         // the root's (2.47 q).
