@@ -418,6 +418,110 @@ pub fn wagner_width_slope(speed: f64, deadrise: f64) -> f64 {
     FRAC_PI_2 * speed / deadrise.tan()
 }
 
+/// The largest deadrise the window draws Wagner's theories for, degrees:
+/// his is a small-deadrise theory, indicative at 45° (its jet, `tan²β/2π`
+/// of the wetted half-width, is 0.16 of it there and as wide as it at 68°).
+pub const MAX_THEORY_DEADRISE_DEG: f64 = 45.0;
+
+/// Wagner's solution along a free fall's own record: the face probes'
+/// reading ([`wagner_entry_probe_reading`]) and the force
+/// ([`wagner_entry_force`]) at the recorded keel depth, speed
+/// and its rate, from contact until the wetted half-width reaches the
+/// chine, up to 45° of deadrise. A free fall's theory depends on how the
+/// run goes, so it grows with the record: [`Self::update`] reads only the
+/// rows added since its last call, a point every [`Self::SPACING`] s.
+#[derive(Clone, Debug, Default)]
+pub struct FallingTheory {
+    /// The run (its frame's generation) the curves are of.
+    generation: Option<u64>,
+    /// History rows read so far.
+    rows: usize,
+    /// Time of the next point, s.
+    next_time: f64,
+    /// The chine has been reached: no more points.
+    ended: bool,
+    /// `(history column, [t, Pa])` per face probe.
+    pub probes: Vec<(usize, Vec<[f64; 2]>)>,
+    /// `[t, N/m]`.
+    pub force: Vec<[f64; 2]>,
+}
+
+impl FallingTheory {
+    /// Simulated time between two points, s.
+    pub const SPACING: f64 = 2.5e-4;
+
+    /// Takes in the rows of `history` added since the last call (all of
+    /// them for a new `generation`); empty curves for anything but a
+    /// free-falling wedge of at most 45° deadrise.
+    pub fn update(
+        &mut self,
+        generation: u64,
+        case: &CaseFile,
+        history: &ProbeHistory,
+        (l0, water_level): (f64, f64),
+    ) {
+        if self.generation != Some(generation) || history.rows.len() < self.rows {
+            *self = FallingTheory {
+                generation: Some(generation),
+                ..FallingTheory::default()
+            };
+        }
+        let Some(wedge) = case.wedge.as_ref() else {
+            return;
+        };
+        let deadrise = wedge.deadrise_deg.to_radians();
+        if wedge.motion != crate::case::MotionType::FreeFall
+            || deadrise > MAX_THEORY_DEADRISE_DEG.to_radians() + 1e-12
+            || self.ended
+        {
+            return;
+        }
+        let (Some(keel), Some(v), Some(a)) = (
+            history.column("wedge_y"),
+            history.column("wedge_v"),
+            history.column("wedge_a"),
+        ) else {
+            return;
+        };
+        if self.probes.is_empty() {
+            self.probes = (0..wedge.probe_distances.len())
+                .filter_map(|i| Some((history.column(&format!("P{}[", i + 1))?, Vec::new())))
+                .collect();
+        }
+        let radius = case.solver.radius_number_density * l0;
+        let density = case.fluid.density;
+        for row in &history.rows[self.rows..] {
+            let entry = Entry {
+                speed: -row[v],
+                acceleration: -row[a],
+                penetration: water_level - row[keel],
+            };
+            if entry.penetration <= 0.0 || row[0] < self.next_time {
+                continue;
+            }
+            if entry.wetted(deadrise).0 >= 0.5 * wedge.breadth {
+                self.ended = true;
+                break;
+            }
+            self.next_time = row[0] + Self::SPACING;
+            for ((_, points), &distance) in self.probes.iter_mut().zip(&wedge.probe_distances) {
+                let p = wagner_entry_probe_reading(
+                    deadrise,
+                    entry,
+                    density,
+                    (l0, radius),
+                    distance,
+                    WAGNER_ROOT_AT_C,
+                );
+                points.push([row[0], p]);
+            }
+            self.force
+                .push([row[0], wagner_entry_force(deadrise, entry, density)]);
+        }
+        self.rows = history.rows.len();
+    }
+}
+
 /// A constant-velocity wedge's entry: `(deadrise rad, speed m/s, contact
 /// time s)` from its case (the keel starts `drop_height` above the water).
 pub fn wedge_entry(case: &CaseFile) -> Result<(f64, f64, f64), MetricError> {
@@ -1022,6 +1126,88 @@ mod tests {
             0.0
         );
         assert_eq!(wagner_entry_force(beta, dry, rho), 0.0);
+    }
+
+    /// A free fall's Wagner curves follow its own record: from contact,
+    /// each probe's peaking near the face's largest Wagner pressure at the
+    /// speed of the moment,
+    /// the force beginning as Wagner's constant-speed force at the impact's
+    /// speed; read in two parts or at once, the same; nothing for a
+    /// constant-speed entry (its curves come once per run) or a fixed body.
+    #[test]
+    fn a_free_falls_wagner_curves_follow_its_record() {
+        let run_of = |text: &str, sets: &[&str]| {
+            let sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
+            let case = CaseFile::parse(text, "case", &sets).expect("valid");
+            crate::run::Run::new(case, "case").expect("builds")
+        };
+        let mut run = run_of(
+            include_str!("../cases/wedge45_drop.toml"),
+            &["solver.l0=0.02", "case.end_time=0.25"],
+        );
+        let (l0, level) = (run.sim().l0(), run.water_level());
+        let mut grown = FallingTheory::default();
+        while run.sim().time() < 0.25 - 1e-9 {
+            run.step().expect("steps");
+            if run.history().rows.len().is_multiple_of(40) {
+                grown.update(0, run.case(), run.history(), (l0, level));
+            }
+        }
+        grown.update(0, run.case(), run.history(), (l0, level));
+        let mut at_once = FallingTheory::default();
+        at_once.update(0, run.case(), run.history(), (l0, level));
+        assert_eq!(grown.probes, at_once.probes);
+        assert_eq!(grown.force, at_once.force);
+        assert_eq!(at_once.probes.len(), 5, "P1..P5");
+        let h = run.history();
+        let v = h.column("wedge_v").expect("speed");
+        let speed_at = |t: f64| {
+            -h.rows
+                .iter()
+                .min_by(|a, b| (a[0] - t).abs().total_cmp(&(b[0] - t).abs()))
+                .expect("rows")[v]
+        };
+        // At 45° the face's largest Wagner pressure is the keel's π cot β
+        // (3.14), not the root's (π/2 cot β)² (2.47).
+        let largest =
+            wagner_keel_cp_theory(45f64.to_radians()).max(wagner_cp_theory(45f64.to_radians()));
+        for (k, (column, points)) in at_once.probes.iter().enumerate() {
+            assert_eq!(h.columns[*column], format!("P{}[Pa]", k + 1));
+            let peak = points
+                .iter()
+                .copied()
+                .fold([0.0, 0.0], |m, p| if p[1] > m[1] { p } else { m });
+            let cp = peak[1] / (500.0 * speed_at(peak[0]).powi(2)) / largest;
+            assert!(
+                (0.7..1.15).contains(&cp),
+                "P{}: peak {cp:.2} of Wagner's largest face Cp",
+                k + 1
+            );
+        }
+        // Early on the speed has hardly changed: Wagner's constant-speed force.
+        let impact = run.impact_velocity().expect("impact");
+        let contact = at_once.force[0][0];
+        let early = at_once
+            .force
+            .iter()
+            .find(|p| p[0] > contact + 0.005)
+            .expect("points");
+        let constant = wagner_force_theory(45f64.to_radians())
+            * 1000.0
+            * impact.powi(3)
+            * (early[0] - contact);
+        assert!(
+            (early[1] / constant - 1.0).abs() < 0.25,
+            "{} against {constant}",
+            early[1]
+        );
+        let mut constant_speed = FallingTheory::default();
+        let wedge30 = run_of(
+            include_str!("../cases/wedge30_constant_velocity.toml"),
+            &["solver.l0=0.01"],
+        );
+        constant_speed.update(0, wedge30.case(), wedge30.history(), (0.01, 0.3));
+        assert!(constant_speed.probes.is_empty() && constant_speed.force.is_empty());
     }
 
     /// The face probes' noise figure, applied to Wagner's own pressure:

@@ -19,7 +19,7 @@ use egui_plot::{ColorConflictHandling, Legend, Line, LineStyle, Plot, PlotPoints
 use super::render::{
     COLOUR_BAR_HEIGHT, ColourField, ColourSettings, SceneView, SoftwareRenderer, viridis,
 };
-use super::worker::{FallingTheory, RunHandle};
+use super::worker::RunHandle;
 use super::{DropRequest, SceneRebuilt, SimClock, SimCommand, SimRun, SimStatus};
 use crate::case::{CaseFile, InitialPressure, MotionType};
 use crate::mps::{
@@ -31,6 +31,7 @@ use crate::signal::{
     NoiseFigure, effective_width, figure_of_smoothed, min_max_points, moving_mean, noise_figure,
     value_at,
 };
+use crate::validation::FallingTheory;
 
 /// Runs of rows each plotted line is cut into (each drawn as its lowest and
 /// highest point, see [`crate::signal::min_max_points`]), per point of the
