@@ -1010,6 +1010,7 @@ mod tests {
                 time_of_max: 0.0,
                 noise: None,
                 wedge_speed_at_smoothed_max: None,
+                wagner_peak_along_record: None,
             }
         };
         let summary = Summary {

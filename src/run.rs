@@ -138,6 +138,13 @@ pub struct ProbeExtremes {
     /// passes its weight, docs/pressure.md).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub wedge_speed_at_smoothed_max: Option<f64>,
+    /// For a free-falling wedge's face probe (up to 45° of deadrise): the
+    /// largest value, Pa, of Wagner's composite solution along the run's
+    /// own record, read as the probe reads the face
+    /// ([`crate::validation::FallingTheory`]): the like-for-like theory for
+    /// the probe's `noise.smoothed_max`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub wagner_peak_along_record: Option<f64>,
 }
 
 /// Whether a column is a pressure or a force, whose noise the summary reports.
@@ -346,6 +353,7 @@ impl Run {
                 time_of_max: 0.0,
                 noise: None,
                 wedge_speed_at_smoothed_max: None,
+                wagner_peak_along_record: None,
             })
             .collect();
         let wedge = sim.body().map(|b| WedgeTracker {
@@ -770,6 +778,13 @@ impl Run {
             .wedge
             .and(self.history.column("wedge_v"))
             .map(|c| rows.iter().map(|r| -r[c]).collect());
+        let mut wagner = crate::validation::FallingTheory::default();
+        wagner.update(
+            0,
+            &self.case,
+            &self.history,
+            (self.sim.l0(), self.water_level),
+        );
         self.extremes
             .iter()
             .enumerate()
@@ -782,6 +797,11 @@ impl Run {
                         e.wedge_speed_at_smoothed_max = speeds
                             .as_ref()
                             .map(|v| value_at(&times, v, figure.time_of_smoothed_max));
+                        e.wagner_peak_along_record = wagner
+                            .probes
+                            .iter()
+                            .find(|(column, _)| *column == k + 1)
+                            .and_then(|(_, points)| points.iter().map(|p| p[1]).reduce(f64::max));
                     }
                     e.noise = Some(figure);
                 }

@@ -17,6 +17,8 @@ use std::sync::OnceLock;
 
 use mps_lab::app::headless::{HeadlessOptions, run_headless};
 use mps_lab::case::CaseFile;
+use mps_lab::run::ProbeHistory;
+use mps_lab::validation::FallingTheory;
 
 /// What the one shared run left behind.
 struct DropRun {
@@ -184,6 +186,18 @@ fn drop_reaches_half_a_second_and_summarises_peaks() {
         "the water hardly slows the wedge: least speed {least} m/s after {impact} m/s"
     );
     let probes = s["probes"].as_array().expect("probe extremes");
+    let theory_history = ProbeHistory {
+        columns: run.columns.clone(),
+        rows: run.rows.clone(),
+    };
+    let level = run
+        .case
+        .fluid_blocks
+        .iter()
+        .map(|b| b.y_max)
+        .fold(0.0, f64::max);
+    let mut theory = FallingTheory::default();
+    theory.update(0, &run.case, &theory_history, (run.case.solver.l0, level));
     for name in ["P1", "P2", "P3", "P4", "P5"] {
         let e = probes
             .iter()
@@ -234,5 +248,23 @@ fn drop_reaches_half_a_second_and_summarises_peaks() {
                 "P1's peak at {speed} m/s, slower than the impact's {impact}"
             );
         }
+        // Wagner's solution along this fall's record, as the summary gives
+        // it, is what the record itself gives.
+        let wagner = number(e, "wagner_peak_along_record");
+        let (_, points) = theory
+            .probes
+            .iter()
+            .find(|(c, _)| theory_history.columns[*c].starts_with(name))
+            .expect("a curve per face probe");
+        let from_csv = points.iter().map(|p| p[1]).fold(f64::MIN, f64::max);
+        assert!(
+            wagner > 0.0 && (wagner / from_csv - 1.0).abs() < 1e-6,
+            "{name}: the summary's Wagner peak {wagner} Pa, the record's {from_csv} Pa"
+        );
+        println!(
+            "{name}: smoothed peak {:.0} Pa, Wagner along the record {wagner:.0} Pa, ratio {:.2}",
+            number(&e["noise"], "smoothed_max"),
+            number(&e["noise"], "smoothed_max") / wagner
+        );
     }
 }
