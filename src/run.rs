@@ -12,7 +12,7 @@ use serde::{Deserialize, Serialize};
 use crate::case::{CaseError, CaseFile, build_scene};
 use crate::mps::probes::Probe;
 use crate::mps::{ParticleKind, SimError, Simulation, StepStats};
-use crate::signal::{NoiseFigure, noise_figure, value_at};
+use crate::signal::{NoiseFigure, noise_figure};
 use crate::vtk;
 
 /// Why a run could not start or go on.
@@ -53,6 +53,19 @@ pub struct ProbeHistory {
 }
 
 impl ProbeHistory {
+    /// Column `column` at the row nearest time `t` (rows ascend in time);
+    /// `None` without rows.
+    pub fn value_at(&self, column: usize, t: f64) -> Option<f64> {
+        let rows = &self.rows;
+        let k = rows.partition_point(|r| r[0] < t);
+        let nearest = match (k.checked_sub(1), rows.get(k)) {
+            (Some(before), Some(after)) if t - rows[before][0] < after[0] - t => before,
+            (Some(before), None) => before,
+            _ => k,
+        };
+        rows.get(nearest).map(|r| r[column])
+    }
+
     /// Index of the column whose name starts with `prefix`.
     pub fn column(&self, prefix: &str) -> Option<usize> {
         self.columns.iter().position(|c| c.starts_with(prefix))
@@ -774,10 +787,7 @@ impl Run {
         let rows = &self.history.rows;
         let times: Vec<f64> = rows.iter().map(|r| r[0]).collect();
         let window = self.case.output.noise_window;
-        let speeds: Option<Vec<f64>> = self
-            .wedge
-            .and(self.history.column("wedge_v"))
-            .map(|c| rows.iter().map(|r| -r[c]).collect());
+        let speed = self.wedge.and(self.history.column("wedge_v"));
         let mut wagner = crate::validation::FallingTheory::default();
         wagner.update(
             0,
@@ -794,9 +804,11 @@ impl Run {
                     let values: Vec<f64> = rows.iter().map(|r| r[k + 1]).collect();
                     let figure = noise_figure(&times, &values, window);
                     if e.column.ends_with("[Pa]") {
-                        e.wedge_speed_at_smoothed_max = speeds
-                            .as_ref()
-                            .map(|v| value_at(&times, v, figure.time_of_smoothed_max));
+                        e.wedge_speed_at_smoothed_max = speed.and_then(|c| {
+                            self.history
+                                .value_at(c, figure.time_of_smoothed_max)
+                                .map(|v| -v)
+                        });
                         e.wagner_peak_along_record = wagner
                             .probes
                             .iter()
@@ -910,6 +922,28 @@ pub fn write_atomically(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_value_at_a_time_is_the_nearest_rows() {
+        let h = ProbeHistory {
+            columns: vec!["t[s]".into(), "v[m/s]".into()],
+            rows: [0.0, 0.1, 0.2, 0.3]
+                .iter()
+                .zip([-1.0, -1.1, -1.2, -1.3])
+                .map(|(&t, v)| vec![t, v])
+                .collect(),
+        };
+        assert_eq!(h.value_at(1, 0.14), Some(-1.1));
+        assert_eq!(h.value_at(1, 0.16), Some(-1.2));
+        assert_eq!(h.value_at(1, 0.2), Some(-1.2));
+        assert_eq!(h.value_at(1, -1.0), Some(-1.0));
+        assert_eq!(h.value_at(1, 9.0), Some(-1.3));
+        let empty = ProbeHistory {
+            columns: h.columns.clone(),
+            rows: Vec::new(),
+        };
+        assert_eq!(empty.value_at(1, 0.1), None);
+    }
 
     #[test]
     fn an_atomic_write_replaces_the_file_and_leaves_no_temporary() {

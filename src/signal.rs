@@ -139,17 +139,6 @@ pub fn figure_of_smoothed(
     }
 }
 
-/// `values` at the sample nearest `t` (`times` ascending); 0 for none.
-pub fn value_at(times: &[f64], values: &[f64], t: f64) -> f64 {
-    let k = times.partition_point(|&x| x < t);
-    let nearest = match (k.checked_sub(1), times.get(k)) {
-        (Some(before), Some(&after)) if t - times[before] < after - t => before,
-        (Some(before), None) => before,
-        _ => k,
-    };
-    values.get(nearest).copied().unwrap_or(0.0)
-}
-
 /// At most `2 × buckets` points of `(times, values)` for drawing: the rows
 /// split into `buckets` runs of consecutive rows, each kept as its lowest
 /// and highest point in time order (every row if there are few). Unlike
@@ -184,18 +173,6 @@ pub fn min_max_points(times: &[f64], values: &[f64], buckets: usize) -> Vec<[f64
 
 #[cfg(test)]
 mod tests {
-    #[test]
-    fn the_speed_then_is_the_nearest_sample() {
-        let times = [0.0, 0.1, 0.2, 0.3];
-        let v = [-1.0, -1.1, -1.2, -1.3];
-        assert_eq!(value_at(&times, &v, 0.14), -1.1);
-        assert_eq!(value_at(&times, &v, 0.16), -1.2);
-        assert_eq!(value_at(&times, &v, 0.2), -1.2);
-        assert_eq!(value_at(&times, &v, -1.0), -1.0);
-        assert_eq!(value_at(&times, &v, 9.0), -1.3);
-        assert_eq!(value_at(&[], &[], 0.1), 0.0);
-    }
-
     use super::*;
 
     #[test]

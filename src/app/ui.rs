@@ -29,7 +29,6 @@ use crate::mps::{
 use crate::run::Run;
 use crate::signal::{
     NoiseFigure, effective_width, figure_of_smoothed, min_max_points, moving_mean, noise_figure,
-    value_at,
 };
 use crate::validation::FallingTheory;
 
@@ -1009,9 +1008,7 @@ fn probe_figures(
         .as_ref()
         .is_some_and(|b| matches!(b.motion, BodyMotion::FreeFall { .. }))
         && matches!(scale, Some((_, "q")));
-    let speeds = falling
-        .then(|| h.column("wedge_v").map(|c| column_series(run, c)))
-        .flatten();
+    let speed = falling.then(|| h.column("wedge_v")).flatten();
     let force = h.column("wedge_fy").map(|c| {
         let (times, values) = column_series(run, c);
         noise_figure(&times, &values, window)
@@ -1028,7 +1025,7 @@ fn probe_figures(
         ),
         None => String::new(),
     };
-    let then_note = if speeds.is_some() {
+    let then_note = if speed.is_some() {
         "; the last column over ½ρV² at the wedge's speed then, as Wagner's Cp is"
     } else {
         ""
@@ -1038,7 +1035,7 @@ fn probe_figures(
          {then_note}",
         window * 1e3
     ));
-    let headings: &[&str] = if speeds.is_some() {
+    let headings: &[&str] = if speed.is_some() {
         &["", "peak", "at", "noise", "p/½ρV² then"]
     } else {
         &["", "peak", "at", "noise"]
@@ -1053,8 +1050,8 @@ fn probe_figures(
             ui.end_row();
             let density = frame.density;
             let then = |f: &NoiseFigure| {
-                speeds.as_ref().map(|(times, v)| {
-                    let speed = -value_at(times, v, f.time_of_smoothed_max);
+                speed.map(|c| {
+                    let speed = -h.value_at(c, f.time_of_smoothed_max).unwrap_or(0.0);
                     if speed > 0.0 {
                         format!(
                             "{:.2} at {speed:.2} m/s",
@@ -1198,16 +1195,23 @@ fn plots_section(ui: &mut egui::Ui, run: &RunHandle, falling: &mut FallingTheory
                     if let Some(c) = h.column(prefix) {
                         ui.label(title);
                         let buckets = plot_runs(ui.available_width());
-                        let mut theory = run.force_theory().to_vec();
-                        if theory.is_empty() && !falling.force.is_empty() {
-                            theory.push(("Wagner", falling.force.clone()));
-                        }
+                        // A constant-speed entry's lines, or a free fall's
+                        // Wagner force along its record.
+                        let constant = run.force_theory();
+                        let theory: Vec<(&str, &[[f64; 2]])> = constant
+                            .iter()
+                            .map(|(name, points)| (*name, points.as_slice()))
+                            .chain(
+                                (constant.is_empty() && !falling.force.is_empty())
+                                    .then_some(("Wagner", falling.force.as_slice())),
+                            )
+                            .collect();
                         Plot::new(prefix).height(100.0).show(ui, |plot| {
                             if prefix == "wedge_fy" {
                                 raw_and_smoothed(plot, run, c, prefix, 0, (window, buckets));
                                 for (k, (name, points)) in theory.iter().enumerate() {
                                     plot.line(
-                                        Line::new(*name, PlotPoints::from(points.clone()))
+                                        Line::new(*name, PlotPoints::from(points.to_vec()))
                                             .color(probe_colour(k + 1))
                                             .style(LineStyle::dashed_loose())
                                             .width(1.5),
