@@ -28,7 +28,7 @@ use crate::mps::{
 };
 use crate::run::Run;
 use crate::signal::{
-    NoiseFigure, effective_width, figure_of_smoothed, min_max_points, moving_mean, noise_figure,
+    NoiseFigure, effective_width, figure_of_smoothed, min_max_points, moving_mean,
 };
 use crate::validation::FallingTheory;
 
@@ -847,37 +847,47 @@ pub(super) fn probe_colour(k: usize) -> egui::Color32 {
     COLOURS[k % COLOURS.len()]
 }
 
-/// A raw signal drawn faint with its centred moving mean over `window` s
-/// (smoothed over every row, then thinned for drawing into `buckets` runs)
-/// over it, in one colour. The column is read from the history once for
-/// both lines. Returns the signal's noise figure over that window, as
-/// `summary.json` gives it.
-fn raw_and_smoothed(
-    plot: &mut egui_plot::PlotUi,
-    run: &RunHandle,
-    column: usize,
-    name: &str,
-    k: usize,
-    (window, buckets): (f64, usize),
-) -> NoiseFigure {
-    let colour = probe_colour(k);
-    let faint = egui::Color32::from_rgba_unmultiplied(colour.r(), colour.g(), colour.b(), 60);
-    let (times, values) = column_series(run, column);
-    let smoothed = moving_mean(&times, &values, window);
-    let figure = figure_of_smoothed(&times, &values, &smoothed, window);
-    let raw = min_max_points(&times, &values, buckets);
-    let smoothed = min_max_points(&times, &smoothed, buckets);
-    plot.line(
-        Line::new(name, PlotPoints::from(raw))
-            .color(faint)
-            .width(1.0),
-    );
-    plot.line(
-        Line::new(name, PlotPoints::from(smoothed))
-            .color(colour)
-            .width(2.0),
-    );
-    figure
+/// A history column with its centred moving mean over `window` s (over
+/// every row) and its noise figure over that window, as `summary.json`
+/// gives it: read and smoothed once per frame, for the plot and the table.
+struct Smoothed {
+    times: Vec<f64>,
+    values: Vec<f64>,
+    smoothed: Vec<f64>,
+    figure: NoiseFigure,
+}
+
+impl Smoothed {
+    fn of(run: &RunHandle, column: usize, window: f64) -> Self {
+        let (times, values) = column_series(run, column);
+        let smoothed = moving_mean(&times, &values, window);
+        let figure = figure_of_smoothed(&times, &values, &smoothed, window);
+        Self {
+            times,
+            values,
+            smoothed,
+            figure,
+        }
+    }
+
+    /// Draws the raw signal faint with the moving mean over it, in one
+    /// colour, each thinned into `buckets` runs.
+    fn draw(&self, plot: &mut egui_plot::PlotUi, name: &str, k: usize, buckets: usize) {
+        let colour = probe_colour(k);
+        let faint = egui::Color32::from_rgba_unmultiplied(colour.r(), colour.g(), colour.b(), 60);
+        let raw = min_max_points(&self.times, &self.values, buckets);
+        let smoothed = min_max_points(&self.times, &self.smoothed, buckets);
+        plot.line(
+            Line::new(name, PlotPoints::from(raw))
+                .color(faint)
+                .width(1.0),
+        );
+        plot.line(
+            Line::new(name, PlotPoints::from(smoothed))
+                .color(colour)
+                .width(2.0),
+        );
+    }
 }
 
 /// The scale the panel gives probe pressures in beside pascals: `½ρV²`
@@ -988,6 +998,7 @@ fn probe_figures(
     ui: &mut egui::Ui,
     run: &RunHandle,
     figures: &[(String, NoiseFigure)],
+    force: Option<&NoiseFigure>,
     window: f64,
 ) {
     let frame = run.frame();
@@ -1009,10 +1020,6 @@ fn probe_figures(
         .is_some_and(|b| matches!(b.motion, BodyMotion::FreeFall { .. }))
         && matches!(scale, Some((_, "q")));
     let speed = falling.then(|| h.column("wedge_v")).flatten();
-    let force = h.column("wedge_fy").map(|c| {
-        let (times, values) = column_series(run, c);
-        noise_figure(&times, &values, window)
-    });
     let scale_note = match scale {
         Some((s, "q")) => format!(
             "; q = ½ρV² = {} at the impact's {:.2} m/s",
@@ -1069,7 +1076,7 @@ fn probe_figures(
             let force_row = force.map(|f| {
                 (
                     ui.visuals().text_color(),
-                    figure_row("force", "N/m", &f, None),
+                    figure_row("force", "N/m", f, None),
                     None,
                 )
             });
@@ -1108,6 +1115,8 @@ fn plots_section(ui: &mut egui::Ui, run: &RunHandle, falling: &mut FallingTheory
             let pressure: Vec<usize> = (1..h.columns.len())
                 .filter(|&c| h.columns[c].ends_with("[Pa]"))
                 .collect();
+            // The wedge's force, for its plot and the table's last row.
+            let force = h.column("wedge_fy").map(|c| Smoothed::of(run, c, window));
             // The case's length probes (a surge front, water levels); the
             // wedge's own lengths are its state, drawn below as its speed.
             let lengths = run.length_columns();
@@ -1155,9 +1164,9 @@ fn plots_section(ui: &mut egui::Ui, run: &RunHandle, falling: &mut FallingTheory
                     .show(ui, |plot| {
                         for (k, &c) in pressure.iter().enumerate() {
                             let name = h.columns[c].trim_end_matches("[Pa]").to_string();
-                            let figure =
-                                raw_and_smoothed(plot, run, c, &name, k, (window, buckets));
-                            figures.push((name.clone(), figure));
+                            let signal = Smoothed::of(run, c, window);
+                            signal.draw(plot, &name, k, buckets);
+                            figures.push((name.clone(), signal.figure));
                             if let Some((_, points)) = wagner.iter().find(|(col, _)| *col == c) {
                                 plot.line(
                                     Line::new(name.as_str(), PlotPoints::from(points.clone()))
@@ -1168,7 +1177,7 @@ fn plots_section(ui: &mut egui::Ui, run: &RunHandle, falling: &mut FallingTheory
                             }
                         }
                     });
-                probe_figures(ui, run, &figures, window);
+                probe_figures(ui, run, &figures, force.as_ref().map(|f| &f.figure), window);
             }
             if !lengths.is_empty() {
                 ui.label("Probe lengths [m] vs t [s]: surge fronts and water levels");
@@ -1207,8 +1216,8 @@ fn plots_section(ui: &mut egui::Ui, run: &RunHandle, falling: &mut FallingTheory
                             )
                             .collect();
                         Plot::new(prefix).height(100.0).show(ui, |plot| {
-                            if prefix == "wedge_fy" {
-                                raw_and_smoothed(plot, run, c, prefix, 0, (window, buckets));
+                            if let (true, Some(force)) = (prefix == "wedge_fy", &force) {
+                                force.draw(plot, prefix, 0, buckets);
                                 for (k, (name, points)) in theory.iter().enumerate() {
                                     plot.line(
                                         Line::new(*name, PlotPoints::from(points.to_vec()))
@@ -1434,9 +1443,9 @@ fn colour_bar(ctx: &egui::Context, colours: &ColourSettings, panel_width: f32) {
                 } else {
                     let (lo, hi) = colours.shown_range;
                     let unit = field.unit();
-                    ui.colored_label(text, format!("{} {unit}", number(lo)));
+                    ui.colored_label(text, bar_end(lo, unit));
                     ui.with_layout(egui::Layout::right_to_left(egui::Align::Center), |ui| {
-                        ui.colored_label(text, format!("{} {unit}", number(hi)));
+                        ui.colored_label(text, bar_end(hi, unit));
                         ui.centered_and_justified(|ui| {
                             ui.colored_label(text, field.label());
                         });
@@ -1446,11 +1455,25 @@ fn colour_bar(ctx: &egui::Context, colours: &ColourSettings, panel_width: f32) {
         });
 }
 
-fn number(v: f64) -> String {
-    if v != 0.0 && (v.abs() >= 1e5 || v.abs() < 1e-2) {
+/// A colour bar's end: a pressure as the probe table gives it ([`pascals`]),
+/// anything else to three figures, with its unit.
+fn bar_end(v: f64, unit: &str) -> String {
+    if unit == "Pa" {
+        return pascals(v);
+    }
+    let number = if v != 0.0 && (v.abs() >= 1e5 || v.abs() < 1e-2) {
         format!("{v:.2e}")
+    } else if v.abs() >= 100.0 {
+        format!("{v:.0}")
+    } else if v.abs() >= 10.0 {
+        format!("{v:.1}")
     } else {
         format!("{v:.2}")
+    };
+    if unit.is_empty() || unit == "-" {
+        number
+    } else {
+        format!("{number} {unit}")
     }
 }
 
@@ -1549,5 +1572,11 @@ mod tests {
         );
         assert_eq!(pascals(12_345.0), "12.3 kPa");
         assert_eq!(pascals(-512.4), "-512 Pa");
+        // The colour bar: the pressure range as the table has it, no
+        // hundredths of a pascal.
+        assert_eq!(bar_end(4893.68, "Pa"), "4.89 kPa");
+        assert_eq!(bar_end(0.0, "Pa"), "0 Pa");
+        assert_eq!(bar_end(1.234, "m/s"), "1.23 m/s");
+        assert_eq!(bar_end(0.97, "-"), "0.97");
     }
 }
