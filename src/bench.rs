@@ -322,6 +322,10 @@ pub struct PresetResult {
     pub smoothed_peak: [f64; 5],
     /// Each probe's noise figure (RMS of raw minus the moving mean), Pa.
     pub noise: [f64; 5],
+    /// Wagner's largest pressure at each probe along the run's own fall
+    /// (`summary.json`'s `wagner_peak_along_record`), Pa: the theory to set
+    /// beside `smoothed_peak`; NaN where the summary has none.
+    pub wagner_peak: [f64; 5],
     /// `½ρV²` at the impact speed, Pa: the scale the noise is quoted in.
     pub pressure_scale: f64,
     /// Width the peaks were smoothed over, s: the case's noise window or
@@ -387,6 +391,14 @@ pub fn run_preset(preset: &Preset) -> Result<PresetResult, BenchError> {
             .map(|(_, f)| *f)
             .unwrap_or_else(|| panic!("the 45° drop records P{k}"))
     });
+    let wagner_peak = [1, 2, 3, 4, 5].map(|k| {
+        summary
+            .probes
+            .iter()
+            .find(|e| e.column.starts_with(&format!("P{k}[")))
+            .and_then(|e| e.wagner_peak_along_record)
+            .unwrap_or(f64::NAN)
+    });
     Ok(PresetResult {
         preset: name.to_string(),
         l0: preset.l0,
@@ -404,6 +416,7 @@ pub fn run_preset(preset: &Preset) -> Result<PresetResult, BenchError> {
         mean_force_after_impact: figures.mean_force_after_impact.unwrap_or(f64::NAN),
         smoothed_peak: probes.map(|f| f.smoothed_max),
         noise: probes.map(|f| f.noise),
+        wagner_peak,
         pressure_scale: 0.5 * run.case().fluid.density * impact_speed * impact_speed,
         peak_window: figures.window,
         peak_difference_from_finest: None,
@@ -500,6 +513,26 @@ pub fn run_accuracy(mut print: impl FnMut(&str)) -> Result<Vec<PresetResult>, Be
                     "{:.0} Pa ({:+.1}%; noise {:.2} q)",
                     r.smoothed_peak[k],
                     100.0 * peak_difference[k],
+                    r.noise[k] / r.pressure_scale
+                ))
+                .collect::<Vec<_>>()
+                .join(", ")
+        ));
+    }
+    print(
+        "P1..P5 smoothed peaks over Wagner's largest pressure along the same fall \
+         (summary.json's wagner_peak_along_record), noise in q:",
+    );
+    for r in &results {
+        print(&format!(
+            "{:<10} {}",
+            r.preset.split(':').next().unwrap_or(&r.preset),
+            (0..5)
+                .map(|k| format!(
+                    "{:.2} ({:.0} of {:.0} Pa; noise {:.2} q)",
+                    r.smoothed_peak[k] / r.wagner_peak[k],
+                    r.smoothed_peak[k],
+                    r.wagner_peak[k],
                     r.noise[k] / r.pressure_scale
                 ))
                 .collect::<Vec<_>>()
