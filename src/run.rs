@@ -308,8 +308,9 @@ pub struct Run {
 
 /// First bytes of a checkpoint file.
 const CHECKPOINT_MAGIC: &[u8; 8] = b"MPSLABCK";
-/// Layout version of the checkpoint file.
-const CHECKPOINT_FORMAT: u32 = 1;
+/// Layout version of the checkpoint file (2: the simulation state keeps a
+/// viscous case's neighbour list).
+const CHECKPOINT_FORMAT: u32 = 2;
 /// Name of the checkpoint file in a run folder.
 pub const CHECKPOINT_FILE_NAME: &str = "checkpoint.bin";
 

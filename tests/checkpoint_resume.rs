@@ -13,8 +13,9 @@ use std::time::{Duration, Instant};
 /// The drop at a coarse spacing, with an acoustic damping time, so that
 /// the equation of state's pressure the step carries besides the one the
 /// particles move with (`Particles::state_pressure`) must survive the
-/// checkpoint too.
-const CASE: [&str; 8] = [
+/// checkpoint too, and viscous, so that the neighbour list a viscous step
+/// starts from (the last step's) must as well.
+const CASE: [&str; 10] = [
     "--set",
     "solver.l0=0.02",
     "--until",
@@ -23,6 +24,8 @@ const CASE: [&str; 8] = [
     common::TWO_THREADS,
     "--set",
     "solver.acoustic_damping_time=5e-3",
+    "--set",
+    "fluid.kinematic_viscosity=1e-6",
 ];
 
 fn run_to_end(out: &Path, extra: &[&str]) {
@@ -33,14 +36,17 @@ fn run_to_end(out: &Path, extra: &[&str]) {
     assert!(output.status.success(), "{output:?}");
 }
 
-/// Starts the run with checkpoints every 0.05 s and kills it (SIGKILL) a
-/// few rows after its first checkpoint, before its end.
+/// Starts the run with checkpoints every 0.12 s and kills it (SIGKILL) a
+/// few rows after its first checkpoint, before its end. The first comes
+/// after the wedge has hit the water (0.101 s), when the flow moves: a
+/// checkpoint of still water would resume to the same bits even without
+/// the state that only matters once particles move past each other.
 fn run_and_kill(out: &Path) {
     let mut args = vec![
         "--no-window",
         "--quiet",
         "--checkpoint-every",
-        "0.05",
+        "0.12",
         "--out",
         out.to_str().unwrap(),
     ];

@@ -24,7 +24,7 @@ impl Aabb {
 /// neighbours of `i` are `indices[offsets[i]..offsets[i + 1]]`, in the grid's
 /// cell order ([`CellGrid::sorted`]), never `i` itself. The same pattern is
 /// the pressure matrix's, whose unknowns are numbered in that order.
-#[derive(Clone, Debug, Default)]
+#[derive(Clone, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct NeighbourList {
     /// Row offsets, length `n + 1`.
     pub offsets: Vec<usize>,

@@ -247,8 +247,9 @@ struct BodyEnergy {
 
 /// Everything that evolves in a simulation, for a checkpoint: with the
 /// same setup, [`Simulation::restore`] continues bit for bit as the run it
-/// was taken from (neighbour lists and the pressure equation are rebuilt
-/// every step from the particles).
+/// was taken from (the pressure equation is rebuilt every step from the
+/// particles, and so are the neighbour lists, except the one a viscous
+/// step starts from, which is kept: [`Simulation::list_from_last_step`]).
 #[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
 pub struct SimulationState {
     settings: SolverSettings,
@@ -260,6 +261,9 @@ pub struct SimulationState {
     dt_scale: f64,
     retries: usize,
     body_energy: Option<BodyEnergy>,
+    /// The neighbour list the next viscous step starts from, when the case
+    /// is viscous and the last step built one.
+    neighbours: Option<NeighbourList>,
 }
 
 /// What of a rigid body changes in a step.
@@ -315,6 +319,16 @@ pub struct Simulation {
     domain: Aabb,
     grid: CellGrid,
     neighbours: NeighbourList,
+    /// Whether `neighbours` is the list the last completed step built, at
+    /// its predicted positions `r*`, for these same particles. A viscous
+    /// step then takes its viscous term over it instead of searching again
+    /// at `r^n`: the particles have moved since by the pressure correction
+    /// only, and a pair that has come inside the Laplacian's radius since
+    /// weighs `w(r) = r_e/r - 1`, nearly 0 there. A second search cost a
+    /// tenth of MPS-Basic's viscous dam break (docs/benchmarks.md);
+    /// MPS-Basic searches three times a step, Koshizuka's sample code
+    /// once (its buckets a tenth wider than the radius).
+    list_from_last_step: bool,
     /// The pairs of `neighbours` within the number-density radius at `r*`
     /// (after the collision), when the Laplacian's radius is larger: the
     /// number density and the pressure gradient then run over a quarter
@@ -475,6 +489,7 @@ impl Simulation {
             domain: setup.domain,
             grid,
             neighbours: NeighbourList::default(),
+            list_from_last_step: false,
             near_neighbours: NeighbourList::default(),
             equation: PressureEquation::default(),
             iccg: Iccg::default(),
@@ -654,6 +669,8 @@ impl Simulation {
             }
         }
         if !escaped.is_empty() {
+            // The neighbour list's indices are the old ones.
+            self.list_from_last_step = false;
             self.particles.remove(&escaped);
             let n = self.particles.len();
             self.viscous_acceleration.truncate(n);
@@ -729,6 +746,8 @@ impl Simulation {
             dt_scale: self.dt_scale,
             retries: self.retries,
             body_energy: self.body_energy,
+            neighbours: (self.list_from_last_step && self.fluid.kinematic_viscosity > 0.0)
+                .then(|| self.neighbours.clone()),
         }
     }
 
@@ -747,6 +766,10 @@ impl Simulation {
         self.dt_scale = state.dt_scale;
         self.retries = state.retries;
         self.body_energy = state.body_energy;
+        self.list_from_last_step = state.neighbours.is_some();
+        if let Some(list) = state.neighbours {
+            self.neighbours = list;
+        }
         self.fit_work_space();
     }
 
@@ -789,6 +812,9 @@ impl Simulation {
     }
 
     fn restore_start(&mut self) {
+        // The failed step's list is at its own `r*`, perhaps without the
+        // fluid it removed: the retry searches afresh.
+        self.list_from_last_step = false;
         self.particles.copy_from(&self.start.particles);
         if let (Some(body), Some(state)) = (&mut self.body, self.start.body) {
             state.put_into(body);
@@ -955,9 +981,11 @@ impl Simulation {
         let body_dy = self.body.as_ref().map_or(0.0, |b| b.velocity * dt);
         let viscous = self.fluid.kinematic_viscosity > 0.0;
         if viscous {
-            let t = Instant::now();
-            self.rebuild_neighbours();
-            phases.neighbours += t.elapsed();
+            if !self.list_from_last_step {
+                let t = Instant::now();
+                self.rebuild_neighbours();
+                phases.neighbours += t.elapsed();
+            }
             let p = &self.particles;
             explicit::viscous_accelerations(
                 &p.kind,
@@ -986,6 +1014,7 @@ impl Simulation {
 
         let t = Instant::now();
         self.rebuild_neighbours();
+        self.list_from_last_step = true;
         phases.neighbours += t.elapsed();
         let segments = Segments::new(&self.segment_along, &self.segment_body);
 
@@ -1349,6 +1378,109 @@ mod tests {
             },
         })
         .expect("simulation builds")
+    }
+
+    /// A 10×10 block of viscous water (ν = 1e-3 m²/s) at `l0` = 1 cm,
+    /// swirling at up to 1 m/s, no gravity: its particles pass each other,
+    /// so its neighbour lists change from step to step.
+    fn swirling_viscous_block(settings: SolverSettings) -> Simulation {
+        let l0 = settings.l0;
+        let mut particles = Particles::default();
+        for i in 0..10 {
+            for j in 0..10 {
+                particles.push(
+                    ParticleKind::Fluid,
+                    DVec2::new(i as f64 * l0, j as f64 * l0),
+                );
+            }
+        }
+        for (v, x) in particles.velocity.iter_mut().zip(&particles.position) {
+            let (a, b) = (x.x / (10.0 * l0), x.y / (10.0 * l0));
+            *v = DVec2::new(
+                (std::f64::consts::PI * b).sin(),
+                -(std::f64::consts::PI * a).cos(),
+            );
+        }
+        let mut sim = weightless(settings, particles);
+        sim.fluid.kinematic_viscosity = 1e-3;
+        sim
+    }
+
+    fn viscous_settings() -> SolverSettings {
+        SolverSettings {
+            l0: 0.01,
+            courant: 0.2,
+            max_dt: 1e-3,
+            threads: 1,
+            ..SolverSettings::default()
+        }
+    }
+
+    /// A viscous step takes its viscous term over the list the last step
+    /// built (`list_from_last_step`), so that list is part of the state: a
+    /// simulation restored from a state continues to the same bits, and
+    /// one restored without the list (searching afresh at `r^n`) does not
+    /// at every step.
+    #[test]
+    fn a_viscous_step_starts_from_the_last_steps_list_and_a_state_carries_it() {
+        let mut sim = swirling_viscous_block(viscous_settings());
+        let mut differed = 0;
+        for _ in 0..40 {
+            sim.step().expect("the block swirls");
+            assert!(sim.list_from_last_step);
+            let state = sim.state();
+            assert!(state.neighbours.is_some());
+            let mut with_list = swirling_viscous_block(viscous_settings());
+            with_list.restore(state.clone());
+            let mut without = swirling_viscous_block(viscous_settings());
+            without.restore(SimulationState {
+                neighbours: None,
+                ..state
+            });
+            assert!(!without.list_from_last_step);
+            sim.step().expect("steps");
+            with_list.step().expect("steps");
+            without.step().expect("steps");
+            assert_eq!(sim.particles.position, with_list.particles.position);
+            assert_eq!(sim.particles.velocity, with_list.particles.velocity);
+            if without.particles.velocity != sim.particles.velocity {
+                differed += 1;
+            }
+        }
+        // The list a step starts from is not the one a fresh search finds.
+        assert!(
+            differed > 0,
+            "a fresh search gave the same bits at every step"
+        );
+        // An inviscid simulation searches once a step and keeps no list.
+        let mut inviscid = drifting_block(viscous_settings());
+        inviscid.step().expect("drifts");
+        assert!(inviscid.state().neighbours.is_none());
+    }
+
+    /// Fluid deleted for leaving the domain shifts the indices the list
+    /// holds, so a deletion at the end of a step (after the step's search)
+    /// makes the next viscous step search afresh.
+    #[test]
+    fn fluid_deleted_after_the_search_makes_the_next_viscous_step_search_again() {
+        let settings = SolverSettings {
+            remove_escaped_fluid: true,
+            ..viscous_settings()
+        };
+        let mut sim = swirling_viscous_block(settings);
+        sim.step().expect("the block swirls");
+        assert!(sim.list_from_last_step);
+        // As if the correction had carried particle 3 out of the domain.
+        sim.particles.position[3] = DVec2::splat(2.0);
+        sim.check_particles().expect("escaped fluid is deleted");
+        assert_eq!(sim.removed_fluid(), 1);
+        assert!(!sim.list_from_last_step);
+        assert!(sim.state().neighbours.is_none());
+        sim.step().expect("steps on with a fresh search");
+        assert!(sim.list_from_last_step);
+        let n = sim.particles.len();
+        assert_eq!(sim.neighbours.len(), n);
+        assert!(sim.neighbours.indices.iter().all(|&j| (j as usize) < n));
     }
 
     #[test]
