@@ -14,7 +14,11 @@ use std::time::{Duration, Instant};
 /// the equation of state's pressure the step carries besides the one the
 /// particles move with (`Particles::state_pressure`) must survive the
 /// checkpoint too, and viscous, so that the neighbour list a viscous step
-/// starts from (the last step's) must as well.
+/// starts from (the last step's) goes through it as well. Whether a fresh
+/// search at the resumed step would find another list depends on the flow
+/// at that instant; the unit test
+/// `a_viscous_step_starts_from_the_last_steps_list_and_a_state_carries_it`
+/// shows that the list matters.
 const CASE: [&str; 10] = [
     "--set",
     "solver.l0=0.02",
@@ -38,9 +42,8 @@ fn run_to_end(out: &Path, extra: &[&str]) {
 
 /// Starts the run with checkpoints every 0.12 s and kills it (SIGKILL) a
 /// few rows after its first checkpoint, before its end. The first comes
-/// after the wedge has hit the water (0.101 s), when the flow moves: a
-/// checkpoint of still water would resume to the same bits even without
-/// the state that only matters once particles move past each other.
+/// after the wedge has hit the water (0.101 s), so the state resumed is of
+/// water in motion, not of still water.
 fn run_and_kill(out: &Path) {
     let mut args = vec![
         "--no-window",
