@@ -296,20 +296,26 @@ fn check_sweep_structure(a: &SparseSymmetric, block_starts: &[usize]) -> bool {
         } else {
             first..end
         };
-        rows.into_iter().all(|i| {
+        // Folded with `&`, not short-circuited: the check runs before every
+        // solve and fails only on a bug, and the branch-free loops take 0.6
+        // of the short-circuiting ones' time (docs/benchmarks.md).
+        rows.into_iter().fold(true, |ok, i| {
             let (start, stop, d) = (a.row_offsets[i], a.row_offsets[i + 1], a.diagonal[i]);
-            if !(start <= d && d < stop && stop <= a.columns.len()) || a.columns[d] as usize != i {
+            if !(start <= d && d < stop && stop <= a.columns.len()) {
                 return false;
             }
             let row = &a.columns[start..stop];
-            let ascending = row.windows(2).all(|w| w[0] < w[1]);
-            let in_range = row.last().is_none_or(|&c| (c as usize) < n);
+            let ascending = row
+                .iter()
+                .zip(&row[1..])
+                .fold(true, |up, (&c, &next)| up & (c < next));
+            let in_range = (row[row.len() - 1] as usize) < n;
             let block_ok = i >= separators
-                || (a.columns[start] as usize >= first
-                    && a.columns[d + 1..stop]
-                        .iter()
-                        .all(|&c| (c as usize) < end || (c as usize) >= separators));
-            ascending && in_range && block_ok
+                || (row[0] as usize >= first
+                    && row[d + 1 - start..].iter().fold(true, |inside, &c| {
+                        inside & (((c as usize) < end) | ((c as usize) >= separators))
+                    }));
+            ok & (row[d - start] as usize == i) & ascending & in_range & block_ok
         })
     })
 }
