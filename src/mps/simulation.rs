@@ -1344,20 +1344,26 @@ mod tests {
     /// A 4×4 block of fluid at `l0` = 1 cm moving right at 1 m/s, no
     /// gravity, in a roomy domain.
     fn drifting_block(settings: SolverSettings) -> Simulation {
-        let l0 = settings.l0;
+        let mut particles = fluid_square(4, settings.l0);
+        for v in &mut particles.velocity {
+            *v = DVec2::X;
+        }
+        weightless(settings, particles)
+    }
+
+    /// `side × side` fluid particles at rest on the lattice of spacing `l0`,
+    /// the first at the origin.
+    fn fluid_square(side: usize, l0: f64) -> Particles {
         let mut particles = Particles::default();
-        for i in 0..4 {
-            for j in 0..4 {
+        for i in 0..side {
+            for j in 0..side {
                 particles.push(
                     ParticleKind::Fluid,
                     DVec2::new(i as f64 * l0, j as f64 * l0),
                 );
             }
         }
-        for v in &mut particles.velocity {
-            *v = DVec2::X;
-        }
-        weightless(settings, particles)
+        particles
     }
 
     /// `particles` of water (1000 kg/m³, no viscosity, no gravity) in the
@@ -1385,15 +1391,7 @@ mod tests {
     /// so its neighbour lists change from step to step.
     fn swirling_viscous_block(settings: SolverSettings) -> Simulation {
         let l0 = settings.l0;
-        let mut particles = Particles::default();
-        for i in 0..10 {
-            for j in 0..10 {
-                particles.push(
-                    ParticleKind::Fluid,
-                    DVec2::new(i as f64 * l0, j as f64 * l0),
-                );
-            }
-        }
+        let mut particles = fluid_square(10, l0);
         for (v, x) in particles.velocity.iter_mut().zip(&particles.position) {
             let (a, b) = (x.x / (10.0 * l0), x.y / (10.0 * l0));
             *v = DVec2::new(
