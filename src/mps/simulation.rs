@@ -323,8 +323,9 @@ pub struct Simulation {
     /// its predicted positions `r*`, for these same particles. A viscous
     /// step then takes its viscous term over it instead of searching again
     /// at `r^n`: the particles have moved since by the pressure correction
-    /// only, and a pair that has come inside the Laplacian's radius since
-    /// weighs `w(r) = r_e/r - 1`, nearly 0 there. A second search cost a
+    /// (and the shifting) only, and a pair that has come inside the
+    /// Laplacian's radius since weighs `w(r) = r_e/r - 1`, nearly 0 there.
+    /// A second search cost a
     /// tenth of MPS-Basic's viscous dam break (docs/benchmarks.md);
     /// MPS-Basic searches three times a step, Koshizuka's sample code
     /// once (its buckets a tenth wider than the radius).
