@@ -816,22 +816,19 @@ fn status_section(ui: &mut egui::Ui, p: &PanelParams, state: &PanelState) {
     }
 }
 
-/// The history's times and `column`'s values.
-fn column_series(run: &RunHandle, column: usize) -> (Vec<f64>, Vec<f64>) {
-    let rows = &run.history().rows;
-    let times = rows.iter().map(|r| r[0]).collect();
-    let values = rows
+/// `column`'s values, one per history row.
+fn column_values(run: &RunHandle, column: usize) -> Vec<f64> {
+    run.history()
+        .rows
         .iter()
         .map(|r| r.get(column).copied().unwrap_or(0.0))
-        .collect();
-    (times, values)
+        .collect()
 }
 
 /// The history's `(t, column)` points for drawing in `buckets` runs, each
-/// peak kept.
-fn series(run: &RunHandle, column: usize, buckets: usize) -> Vec<[f64; 2]> {
-    let (times, values) = column_series(run, column);
-    min_max_points(&times, &values, buckets)
+/// peak kept; `times` the history's, read once per frame.
+fn series(run: &RunHandle, times: &[f64], column: usize, buckets: usize) -> Vec<[f64; 2]> {
+    min_max_points(times, &column_values(run, column), buckets)
 }
 
 /// The `k`-th plotted line's colour.
@@ -850,20 +847,19 @@ pub(super) fn probe_colour(k: usize) -> egui::Color32 {
 /// A history column with its centred moving mean over `window` s (over
 /// every row) and its noise figure over that window, as `summary.json`
 /// gives it: read and smoothed once per frame, for the plot and the table.
+/// The times are the caller's, read once for every column.
 struct Smoothed {
-    times: Vec<f64>,
     values: Vec<f64>,
     smoothed: Vec<f64>,
     figure: NoiseFigure,
 }
 
 impl Smoothed {
-    fn of(run: &RunHandle, column: usize, window: f64) -> Self {
-        let (times, values) = column_series(run, column);
-        let smoothed = moving_mean(&times, &values, window);
-        let figure = figure_of_smoothed(&times, &values, &smoothed, window);
+    fn of(run: &RunHandle, times: &[f64], column: usize, window: f64) -> Self {
+        let values = column_values(run, column);
+        let smoothed = moving_mean(times, &values, window);
+        let figure = figure_of_smoothed(times, &values, &smoothed, window);
         Self {
-            times,
             values,
             smoothed,
             figure,
@@ -872,11 +868,18 @@ impl Smoothed {
 
     /// Draws the raw signal faint with the moving mean over it, in one
     /// colour, each thinned into `buckets` runs.
-    fn draw(&self, plot: &mut egui_plot::PlotUi, name: &str, k: usize, buckets: usize) {
+    fn draw(
+        &self,
+        plot: &mut egui_plot::PlotUi,
+        times: &[f64],
+        name: &str,
+        k: usize,
+        buckets: usize,
+    ) {
         let colour = probe_colour(k);
         let faint = egui::Color32::from_rgba_unmultiplied(colour.r(), colour.g(), colour.b(), 60);
-        let raw = min_max_points(&self.times, &self.values, buckets);
-        let smoothed = min_max_points(&self.times, &self.smoothed, buckets);
+        let raw = min_max_points(times, &self.values, buckets);
+        let smoothed = min_max_points(times, &self.smoothed, buckets);
         plot.line(
             Line::new(name, PlotPoints::from(raw))
                 .color(faint)
@@ -1116,7 +1119,9 @@ fn plots_section(ui: &mut egui::Ui, run: &RunHandle, falling: &mut FallingTheory
                 .filter(|&c| h.columns[c].ends_with("[Pa]"))
                 .collect();
             // The wedge's force, for its plot and the table's last row.
-            let force = h.column("wedge_fy").map(|c| Smoothed::of(run, c, window));
+            let force = h
+                .column("wedge_fy")
+                .map(|c| Smoothed::of(run, &times, c, window));
             // The case's length probes (a surge front, water levels); the
             // wedge's own lengths are its state, drawn below as its speed.
             let lengths = run.length_columns();
@@ -1164,8 +1169,8 @@ fn plots_section(ui: &mut egui::Ui, run: &RunHandle, falling: &mut FallingTheory
                     .show(ui, |plot| {
                         for (k, &c) in pressure.iter().enumerate() {
                             let name = h.columns[c].trim_end_matches("[Pa]").to_string();
-                            let signal = Smoothed::of(run, c, window);
-                            signal.draw(plot, &name, k, buckets);
+                            let signal = Smoothed::of(run, &times, c, window);
+                            signal.draw(plot, &times, &name, k, buckets);
                             figures.push((name.clone(), signal.figure));
                             if let Some((_, points)) = wagner.iter().find(|(col, _)| *col == c) {
                                 plot.line(
@@ -1188,7 +1193,7 @@ fn plots_section(ui: &mut egui::Ui, run: &RunHandle, falling: &mut FallingTheory
                     .show(ui, |plot| {
                         for (k, &c) in lengths.iter().enumerate() {
                             let name = h.columns[c].trim_end_matches("[m]").to_string();
-                            let points = series(run, c, buckets);
+                            let points = series(run, &times, c, buckets);
                             plot.line(
                                 Line::new(name, PlotPoints::from(points)).color(probe_colour(k)),
                             );
@@ -1217,7 +1222,7 @@ fn plots_section(ui: &mut egui::Ui, run: &RunHandle, falling: &mut FallingTheory
                             .collect();
                         Plot::new(prefix).height(100.0).show(ui, |plot| {
                             if let (true, Some(force)) = (prefix == "wedge_fy", &force) {
-                                force.draw(plot, prefix, 0, buckets);
+                                force.draw(plot, &times, prefix, 0, buckets);
                                 for (k, (name, points)) in theory.iter().enumerate() {
                                     plot.line(
                                         Line::new(*name, PlotPoints::from(points.to_vec()))
@@ -1227,7 +1232,7 @@ fn plots_section(ui: &mut egui::Ui, run: &RunHandle, falling: &mut FallingTheory
                                     );
                                 }
                             } else {
-                                let points = series(run, c, buckets);
+                                let points = series(run, &times, c, buckets);
                                 plot.line(Line::new(prefix, PlotPoints::from(points)));
                             }
                         });
