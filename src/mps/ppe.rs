@@ -601,20 +601,46 @@ impl Iccg {
     /// arithmetic, but a block's forward sweep needs only its own rows of
     /// `t`, so each block does both sweeps in one parallel task: one
     /// fork-join per product instead of two.
-    fn sweep_both(&self, m: &SparseSymmetric, v: &[f64], t: &mut [f64], out: &mut [f64]) {
+    ///
+    /// With `next = Some((β, r))` the search direction is first brought
+    /// forward, `v ← r + β v`, each block's rows in its own task (the
+    /// separator rows before them): the conjugate-gradient step's update
+    /// of `p`, without a pass and a fork-join of its own.
+    fn sweep_both(
+        &self,
+        m: &SparseSymmetric,
+        v: &mut [f64],
+        next: Option<(f64, &[f64])>,
+        t: &mut [f64],
+        out: &mut [f64],
+    ) {
         let separators = *self.block_starts.last().unwrap_or(&0);
         let (sqrt_pivot, excess) = (&self.sqrt_pivot, &self.diagonal_excess);
-        let scaled = |i: usize| sqrt_pivot[i] * v[i];
+        let advance = |v: &mut [f64], first: usize| {
+            if let Some((beta, r)) = next {
+                for (p, r) in v.iter_mut().zip(&r[first..]) {
+                    *p = r + beta * *p;
+                }
+            }
+        };
+        let (v_head, v_tail) = v.split_at_mut(separators);
+        advance(v_tail, separators);
+        let v_tail: &[f64] = v_tail;
+        let scaled_tail = |i: usize| sqrt_pivot[i] * v_tail[i - separators];
         let (t_head, t_tail) = t.split_at_mut(separators);
-        self.backward_separators(m, scaled, separators, t_tail);
+        self.backward_separators(m, scaled_tail, separators, t_tail);
         let t_tail: &[f64] = t_tail;
         let (o_head, o_tail) = out.split_at_mut(separators);
         split_blocks(t_head, &self.block_starts)
             .into_par_iter()
             .zip(split_blocks(o_head, &self.block_starts))
+            .zip(split_blocks(v_head, &self.block_starts))
             .enumerate()
-            .for_each(|(b, (tb, ob))| {
+            .for_each(|(b, ((tb, ob), vb))| {
                 let (first, end) = self.block(b);
+                advance(vb, first);
+                let vb: &[f64] = vb;
+                let scaled = |i: usize| sqrt_pivot[i] * vb[i - first];
                 self.backward_block(m, (first, end), scaled, tb, t_tail);
                 let tb: &[f64] = tb;
                 self.forward_block(
@@ -626,7 +652,7 @@ impl Iccg {
             });
         self.forward_separators(
             m,
-            |i| scaled(i) + excess[i] * t_tail[i - separators],
+            |i| scaled_tail(i) + excess[i] * t_tail[i - separators],
             o_head,
             o_tail,
         );
@@ -635,12 +661,16 @@ impl Iccg {
     /// `Â v = D̃^½ L̂⁻¹ A Û⁻¹ D̃^½ v` by Eisenstat's trick: with
     /// `A = L̂ + Û + (D - 2D̃)`,
     /// `L̂⁻¹ A Û⁻¹ w = t + L̂⁻¹ (w + (D - 2D̃) t)`, `t = Û⁻¹ w`: two
-    /// triangular sweeps and no separate product with `A`. Returns `v · Â v`.
-    fn apply_transformed(&mut self, a: &SparseSymmetric) -> f64 {
+    /// triangular sweeps and no separate product with `A`. `v` is the
+    /// search direction, first brought forward by `β` (see
+    /// [`Self::sweep_both`]). Returns `v · Â v`.
+    fn apply_transformed(&mut self, a: &SparseSymmetric, beta: Option<f64>) -> f64 {
         let mut scratch = std::mem::take(&mut self.scratch);
         let mut product = std::mem::take(&mut self.product);
-        self.sweep_both(a, &self.direction, &mut scratch, &mut product);
-        let v = &self.direction;
+        let mut direction = std::mem::take(&mut self.direction);
+        let next = beta.map(|beta| (beta, self.residual.as_slice()));
+        self.sweep_both(a, &mut direction, next, &mut scratch, &mut product);
+        let v = &direction;
         let t = &scratch;
         let sqrt_pivot = &self.sqrt_pivot;
         let pap: f64 = product
@@ -660,6 +690,7 @@ impl Iccg {
             .sum();
         self.scratch = scratch;
         self.product = product;
+        self.direction = direction;
         pap
     }
 
@@ -731,7 +762,7 @@ impl Iccg {
             .for_each(|(v, s)| *v *= s);
         let b_hat_norm = dot(&b_hat, &b_hat).sqrt();
         self.direction.copy_from_slice(&self.transformed);
-        self.apply_transformed(a);
+        self.apply_transformed(a, None);
         self.residual
             .par_iter_mut()
             .zip(b_hat.par_iter().zip(&self.product))
@@ -742,11 +773,14 @@ impl Iccg {
         let mut iterations = 0;
         let mut target = limits.tolerance;
         let mut x_new = std::mem::take(&mut self.x);
+        // `β` of the last iteration: the next product brings the direction
+        // forward with it (`p ← r + β p`, [`Self::sweep_both`]).
+        let mut beta = None;
         let relative_residual = loop {
             while iterations < limits.max_iterations
                 && (iterations < limits.min_iterations || rr.sqrt() > target * b_hat_norm)
             {
-                let pap = self.apply_transformed(a);
+                let pap = self.apply_transformed(a, beta.take());
                 if pap.is_nan() || pap <= 0.0 || rr == 0.0 {
                     break;
                 }
@@ -769,13 +803,9 @@ impl Iccg {
                     .collect::<Vec<f64>>()
                     .iter()
                     .sum();
-                let beta = rr_next / rr;
+                beta = Some(rr_next / rr);
                 rr = rr_next;
                 iterations += 1;
-                self.direction
-                    .par_iter_mut()
-                    .zip(&self.residual)
-                    .for_each(|(p, r)| *p = r + beta * *p);
             }
             // x = Û⁻¹ D̃^½ x̂, and the true relative residual.
             let transformed = &self.transformed;
