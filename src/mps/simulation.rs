@@ -1020,26 +1020,40 @@ impl Simulation {
         let segments = Segments::new(&self.segment_along, &self.segment_body);
 
         // 2. Collision; 3. number density at r*, free surface, connectivity.
+        // With a number-density radius under the Laplacian's, the pairs
+        // within it are listed first, and the collision (whose distance is
+        // under `l0`, so under that radius too) searches those instead of
+        // the whole list: the same pairs in the same order. Only a step in
+        // which a collision moved particles lists them again after it.
         let t = Instant::now();
         let p = &mut self.particles;
-        explicit::collide(
+        let separate_near = self.constants.number_density.radius < self.constants.laplacian.radius;
+        let extra = (!self.segment_reach.is_empty()).then_some(self.segment_reach.as_slice());
+        let list_near = |positions: &[DVec2], near: &mut NeighbourList| {
+            self.neighbours
+                .within(positions, self.constants.number_density.radius, extra, near);
+        };
+        if separate_near {
+            list_near(&p.position, &mut self.near_neighbours);
+        }
+        let moved = explicit::collide(
             &p.kind,
             &mut p.position,
             &mut p.velocity,
-            &self.neighbours,
+            if separate_near {
+                &self.near_neighbours
+            } else {
+                &self.neighbours
+            },
             s.collision_distance * s.l0,
             s.restitution,
             dt,
             &mut self.collision_velocity_change,
         );
-        let near = if self.constants.number_density.radius < self.constants.laplacian.radius {
-            let extra = (!self.segment_reach.is_empty()).then_some(self.segment_reach.as_slice());
-            self.neighbours.within(
-                &p.position,
-                self.constants.number_density.radius,
-                extra,
-                &mut self.near_neighbours,
-            );
+        if separate_near && moved {
+            list_near(&p.position, &mut self.near_neighbours);
+        }
+        let near = if separate_near {
             &self.near_neighbours
         } else {
             &self.neighbours
