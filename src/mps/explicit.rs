@@ -46,6 +46,7 @@ pub fn predict(
         .zip(velocities.par_iter_mut())
         .zip(kinds.par_iter())
         .enumerate()
+        .with_min_len(super::CHEAP_MIN_LEN)
         .for_each(|(i, ((x, v), k))| {
             if *k == ParticleKind::Fluid {
                 let a = viscous.map_or(gravity, |a| gravity + a[i]);
@@ -127,6 +128,7 @@ pub fn apply_velocity_change(
         .par_iter_mut()
         .zip(positions.par_iter_mut())
         .zip(velocity_change.par_iter())
+        .with_min_len(super::CHEAP_MIN_LEN)
         .for_each(|((v, x), d)| {
             *v += *d;
             *x += *d * dt;

@@ -3,6 +3,12 @@
 //! Vocabulary follows Koshizuka & Oka (1996) and the source paper
 //! (`number_density`, `n0`, `lambda`, `re`, `l0`, `beta`, `ppe`).
 
+/// The fewest elements a parallel loop of a few operations per element
+/// gives each thread: below it the loop runs on one, since waking a
+/// second costs a few microseconds and such a loop over a small system
+/// (MPS-Basic's 615 particles) takes less than one.
+pub(crate) const CHEAP_MIN_LEN: usize = 2048;
+
 pub mod body;
 pub mod explicit;
 pub mod kernel;

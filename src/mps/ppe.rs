@@ -759,6 +759,7 @@ impl Iccg {
         b_hat
             .par_iter_mut()
             .zip(&self.sqrt_pivot)
+            .with_min_len(super::CHEAP_MIN_LEN)
             .for_each(|(v, s)| *v *= s);
         let b_hat_norm = dot(&b_hat, &b_hat).sqrt();
         self.direction.copy_from_slice(&self.transformed);
@@ -766,6 +767,7 @@ impl Iccg {
         self.residual
             .par_iter_mut()
             .zip(b_hat.par_iter().zip(&self.product))
+            .with_min_len(super::CHEAP_MIN_LEN)
             .for_each(|(r, (bh, ap))| *r = bh - ap);
         let mut rr = dot(&self.residual, &self.residual);
         self.direction.copy_from_slice(&self.residual);

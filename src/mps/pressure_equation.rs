@@ -374,11 +374,14 @@ pub fn assemble(input: &EquationInput, max_blocks: usize, eq: &mut PressureEquat
     eq.order.compute(&last_column, max_blocks);
     let order = &eq.order;
     let new_of = order.new_of();
-    eq.unknown_of.par_iter_mut().for_each(|u| {
-        if *u != NOT_UNKNOWN {
-            *u = new_of[*u as usize];
-        }
-    });
+    eq.unknown_of
+        .par_iter_mut()
+        .with_min_len(super::CHEAP_MIN_LEN)
+        .for_each(|u| {
+            if *u != NOT_UNKNOWN {
+                *u = new_of[*u as usize];
+            }
+        });
     let unknown_of = &eq.unknown_of;
     // Particle of each row, in block order.
     let row_particles: Vec<u32> = order

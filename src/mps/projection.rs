@@ -25,6 +25,7 @@ pub fn scatter_pressure(
         .par_iter_mut()
         .zip(solved.par_iter_mut())
         .enumerate()
+        .with_min_len(super::CHEAP_MIN_LEN)
         .for_each(|(i, (pr, s))| {
             let u = unknown_of[i];
             *s = if u == NOT_UNKNOWN {
