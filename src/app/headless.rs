@@ -5,7 +5,7 @@
 
 use std::io::Write;
 use std::path::PathBuf;
-use std::time::Instant;
+use std::time::{Duration, Instant};
 
 use bevy::prelude::*;
 
@@ -109,6 +109,10 @@ pub fn run_headless(options: HeadlessOptions) -> Result<Summary, HeadlessError> 
     }
     app.finish();
     app.cleanup();
+    // Nothing to draw but a progress bar: a frame every 50 ms, not every step.
+    app.world()
+        .resource::<SimRun>()
+        .publish_at_most_every(Duration::from_millis(50));
 
     let started = Instant::now();
     let mut last_draw = Instant::now();

@@ -346,6 +346,11 @@ struct Shared {
     /// Niceness for the solver's threads (the window's), re-applied after
     /// a rebuild starts a new thread pool.
     nice: Option<i32>,
+    /// `None`: a frame after every step (the window draws the latest).
+    /// `Some(d)`: at most one per `d` of wall time while the run steps on,
+    /// and always after the last step before it stops, fails or finishes
+    /// (the headless runner, which draws only a progress bar).
+    publish_interval: Option<Duration>,
 }
 
 impl Shared {
@@ -419,6 +424,7 @@ impl RunHandle {
             unpause: false,
             dead: false,
             nice: None,
+            publish_interval: None,
         };
         let sync = Arc::new(Sync {
             state: Mutex::new(shared),
@@ -530,6 +536,16 @@ impl RunHandle {
             s.goal = Some(if behind { s.time + max_lag } else { goal });
         });
         behind
+    }
+
+    /// Publishes a frame at most once per `interval` of wall time while
+    /// the run steps on, and always after the last step before it stops,
+    /// fails or finishes; the probe rows of the steps between arrive with
+    /// the next frame. For a frame side that draws nothing but progress:
+    /// copying a frame for it after each step, and waking it, cost about
+    /// 90 µs a step, 13–15 % of a 615-particle run (docs/benchmarks.md).
+    pub fn publish_at_most_every(&self, interval: Duration) {
+        self.sync.lock().publish_interval = Some(interval);
     }
 
     /// Steps on without a goal, as fast as the machine allows.
@@ -654,6 +670,7 @@ fn worker(mut run: Run, mut spare: Box<Frame>, sync: &Sync) {
     let _notice = DeathNotice(sync);
     let mut rows_sent = run.history().rows.len();
     let mut generation = 0;
+    let mut last_published = Instant::now();
     loop {
         // Tasks first, then at most one step, then publish.
         let mut s = sync.lock();
@@ -718,6 +735,15 @@ fn worker(mut run: Run, mut spare: Box<Frame>, sync: &Sync) {
         let result = run.step();
         // Copy outside the lock; swap under it.
         let mut s = sync.lock();
+        if let Some(interval) = s.publish_interval {
+            s.time = run.sim().time();
+            s.finished = run.finished();
+            let stops = !s.step_wanted() || result.is_err();
+            if !stops && last_published.elapsed() < interval {
+                continue;
+            }
+        }
+        last_published = Instant::now();
         let serial = s.serial + 1;
         drop(s);
         spare.capture(&run, serial, generation);
@@ -793,6 +819,47 @@ mod tests {
     }
 
     const WEDGE30: &str = include_str!("../../cases/wedge30_constant_velocity.toml");
+
+    /// With frames at most once an hour, a run stepped to its end publishes
+    /// once, at its end: the frame then is the last step's, and every
+    /// step's probe row has come with it. A single step while held is
+    /// published at once.
+    #[test]
+    fn a_frame_side_that_asks_for_few_frames_gets_the_last_one_and_every_row() {
+        let text = include_str!("../../cases/hydrostatic.toml");
+        let run = run_of(
+            text,
+            "hydrostatic",
+            &["solver.l0=0.04", "case.end_time=0.03"],
+        );
+        let mut handle = RunHandle::new(run);
+        handle.publish_at_most_every(Duration::from_secs(3600));
+        handle.single_step();
+        let until = Instant::now() + Duration::from_secs(60);
+        while handle.frame().steps < 1 && Instant::now() < until {
+            handle.wait_for_progress(Duration::from_millis(50));
+            handle.refresh();
+        }
+        assert_eq!(handle.frame().steps, 1, "a single step is published");
+        let first = handle.frame().serial;
+        handle.run_unpaced();
+        while !handle.frame().finished && Instant::now() < until {
+            handle.wait_for_progress(Duration::from_millis(50));
+            handle.refresh();
+        }
+        let frame = handle.frame();
+        assert!(frame.finished, "the run reached its end");
+        assert_eq!(frame.serial, first + 1, "one frame for the whole run");
+        let steps = frame.steps as usize;
+        let rows = handle.history().rows.len();
+        let end = handle.query(|run| (run.sim().steps(), run.history().rows.len()));
+        assert_eq!(
+            end,
+            Some((steps as u64, rows)),
+            "the frame is the last step's"
+        );
+        assert!(steps > 10, "{steps} steps");
+    }
 
     /// The panel's lengths plot takes the case's fronts and levels by their
     /// kind, and none of the wedge's own lengths (its keel height, its
