@@ -733,8 +733,9 @@ fn worker(mut run: Run, mut spare: Box<Frame>, sync: &Sync) {
         drop(s);
 
         let result = run.step();
-        // Copy outside the lock; swap under it.
         let mut s = sync.lock();
+        // A frame side that asked for few frames gets one only when the
+        // interval has passed or the run stops here.
         if let Some(interval) = s.publish_interval {
             s.time = run.sim().time();
             s.finished = run.finished();
@@ -744,6 +745,7 @@ fn worker(mut run: Run, mut spare: Box<Frame>, sync: &Sync) {
             }
         }
         last_published = Instant::now();
+        // Copy outside the lock; swap under it.
         let serial = s.serial + 1;
         drop(s);
         spare.capture(&run, serial, generation);
