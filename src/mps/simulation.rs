@@ -330,11 +330,13 @@ pub struct Simulation {
     /// MPS-Basic searches three times a step, Koshizuka's sample code
     /// once (its buckets a tenth wider than the radius).
     list_from_last_step: bool,
-    /// The pairs of `neighbours` within the number-density radius at `r*`
-    /// (after the collision), when the Laplacian's radius is larger: the
-    /// number density and the pressure gradient then run over a quarter
-    /// of the pairs (2.1 and 4.0 `l0`, the paper's), to the same bits.
-    /// Empty when the radii are equal.
+    /// The pairs of `neighbours` within the number-density radius at `r*`,
+    /// when the Laplacian's radius is larger: the collision, the number
+    /// density and the pressure gradient then run over a quarter of the
+    /// pairs (2.1 and 4.0 `l0`, the paper's), to the same bits. Listed
+    /// before the collision, and again after it only if it moved a
+    /// particle, so it always holds the positions after it. Empty when the
+    /// radii are equal.
     near_neighbours: NeighbourList,
     equation: PressureEquation,
     iccg: Iccg,
