@@ -144,6 +144,23 @@ fn unconverged_pressure_solves_are_reported_but_not_fatal() {
 #[cfg(unix)]
 #[test]
 fn ctrl_c_ends_the_run_with_a_summary_and_keeps_every_row() {
+    interrupt_and_check(1);
+}
+
+/// Two SIGINTs 2 ms apart, as `timeout -s INT` or a terminal signalling
+/// the process group sends them: the same graceful end, the summary
+/// written. (Bevy's handler, used before, exited at the second and left
+/// the summary saying `running`: 4 runs in 4 with this gap.)
+#[cfg(unix)]
+#[test]
+fn a_second_ctrl_c_still_writes_the_summary() {
+    interrupt_and_check(2);
+}
+
+/// Sends `signals` SIGINTs once the run has stepped and checks the
+/// graceful end.
+#[cfg(unix)]
+fn interrupt_and_check(signals: usize) {
     use std::process::{Command, Stdio};
     use std::time::{Duration, Instant};
 
@@ -167,9 +184,15 @@ fn ctrl_c_ends_the_run_with_a_summary_and_keeps_every_row() {
         std::thread::sleep(Duration::from_millis(50));
     }
     let pid = libc::pid_t::try_from(child.id()).expect("pid fits");
-    // SAFETY: kill(2) with a pid this test spawned and has not reaped.
-    let sent = unsafe { libc::kill(pid, libc::SIGINT) };
-    assert_eq!(sent, 0, "SIGINT sent");
+    for k in 0..signals {
+        if k > 0 {
+            // Apart, or the kernel may merge them into one.
+            std::thread::sleep(Duration::from_millis(2));
+        }
+        // SAFETY: kill(2) with a pid this test spawned and has not reaped.
+        let sent = unsafe { libc::kill(pid, libc::SIGINT) };
+        assert_eq!(sent, 0, "SIGINT sent");
+    }
     let status = loop {
         if let Some(status) = child.try_wait().expect("wait") {
             break status;

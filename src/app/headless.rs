@@ -5,6 +5,7 @@
 
 use std::io::Write;
 use std::path::PathBuf;
+use std::sync::atomic::{AtomicU8, Ordering};
 use std::time::{Duration, Instant};
 
 use bevy::prelude::*;
@@ -27,10 +28,11 @@ pub struct HeadlessOptions {
     pub progress: bool,
     /// VTK snapshot interval, s (`None`: the case's `output.vtk_interval`).
     pub vtk_interval: Option<f64>,
-    /// Install Bevy's Ctrl-C handler (the CLI does; a library caller may
-    /// have its own): the first Ctrl-C ends the run after the step in
-    /// progress and writes `summary.json` with status `interrupted`; a
-    /// second one exits at once.
+    /// Install mps-lab's Ctrl-C handler (the CLI does; a library caller may
+    /// have its own): Ctrl-C ends the run after the step in progress and
+    /// writes `summary.json` with status `interrupted`. A second one while
+    /// that is under way changes nothing (`timeout` and a terminal's
+    /// process group send two at once); a third exits at once.
     pub handle_ctrl_c: bool,
     /// Write `checkpoint.bin` into the output folder every this many
     /// simulated seconds (`--checkpoint-every`).
@@ -105,7 +107,7 @@ pub fn run_headless(options: HeadlessOptions) -> Result<Summary, HeadlessError> 
             pacing: Pacing::Unpaced,
         });
     if options.handle_ctrl_c {
-        app.add_plugins(bevy::app::TerminalCtrlCHandlerPlugin);
+        install_ctrl_c_handler();
     }
     app.finish();
     app.cleanup();
@@ -125,7 +127,8 @@ pub fn run_headless(options: HeadlessOptions) -> Result<Summary, HeadlessError> 
             last_draw = Instant::now();
             draw_progress(run.frame(), end_time, started);
         }
-        let interrupted = app.should_exit().is_some();
+        let interrupted = app.should_exit().is_some()
+            || (options.handle_ctrl_c && CTRL_C.load(Ordering::SeqCst) > 0);
         if failed || finished || interrupted {
             if options.progress {
                 eprintln!();
@@ -154,6 +157,36 @@ pub fn run_headless(options: HeadlessOptions) -> Result<Summary, HeadlessError> 
             };
         }
     }
+}
+
+/// Ctrl-Cs received since the running headless run began.
+static CTRL_C: AtomicU8 = AtomicU8::new(0);
+
+/// Counts Ctrl-Cs in [`CTRL_C`] for the headless loop, which stops after
+/// the step in progress at the first and writes the summary. Bevy's own
+/// handler (`TerminalCtrlCHandlerPlugin`) exits at the second, and
+/// `timeout`, or a terminal signalling a whole process group, sends two
+/// at once: the summary was then left saying `running` (4 runs in 9
+/// under `timeout -s INT`). So a second Ctrl-C only says what is under
+/// way, and the third exits at once.
+fn install_ctrl_c_handler() {
+    CTRL_C.store(0, Ordering::SeqCst);
+    // Once per process: a later run keeps the handler the first one set.
+    static INSTALLED: std::sync::Once = std::sync::Once::new();
+    INSTALLED.call_once(|| {
+        let result =
+            bevy::app::ctrlc::try_set_handler(|| match CTRL_C.fetch_add(1, Ordering::SeqCst) {
+                0 => {}
+                1 => eprintln!(
+                    "\nmps-lab: stopping after the step in progress to write summary.json; \
+                     Ctrl-C once more quits at once without it"
+                ),
+                _ => std::process::exit(130),
+            });
+        if let Err(e) = result {
+            eprintln!("warning: Ctrl-C will not stop the run gracefully: {e}");
+        }
+    });
 }
 
 /// Writes the case as run (overrides applied, every default filled in, the
