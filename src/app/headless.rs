@@ -183,8 +183,11 @@ fn install_ctrl_c_handler() {
                 ),
                 _ => std::process::exit(130),
             });
-        if let Err(e) = result {
-            eprintln!("warning: Ctrl-C will not stop the run gracefully: {e}");
+        match result {
+            // SIGINT already has a handler, or is ignored (a shell's
+            // background job): left as it is, as Bevy's handler does.
+            Ok(()) | Err(bevy::app::ctrlc::Error::MultipleHandlers) => {}
+            Err(e) => eprintln!("warning: Ctrl-C will not stop the run gracefully: {e}"),
         }
     });
 }
