@@ -10,30 +10,31 @@
 //!   sound speed, zero start, no particle shifting), measured in the same
 //!   test.
 //!
-//! KNOWN FAILURE, ignored. Measured (2 threads, with the case's particle
-//! shifting): the mean force passes, 427.1 / 429.8 / 421.5 N/m at 1 / 0.25
-//! / 0.1 ms (2.0 %); the noise, 0.10-0.34 / 0.09-0.18 / 0.12-0.32 q against
-//! the paper scheme's 0.47-0.62 q, is a fifth of it at 4 of the 15 probe
-//! runs; the smoothed peaks spread by 21-63 % (before the shifting: 41-93 %;
-//! docs/pressure.md). A single start cannot settle the peak check: moving
-//! the keel by up to half a spacing moves the smoothed peaks by 21-63 % at
-//! 1 ms alone; over nine such starts (`sweeps/dt_ensemble.toml`) the means
-//! still rise by 31-68 % from 1 to 0.1 ms. The rise sits at the spray
-//! root's passage over each probe and in the later bounce on the c = 20 m/s
-//! water; at half the spacing (5 mm, three starts) the impact's peaks to
-//! 0.2 s agree within 17-27 % (2 ms means) and 6-12 % (10 ms means) across
-//! the three steps (docs/pressure.md). With `acoustic_damping_time = 1e-3`
-//! (not in the case) the spread of 8 ms means over 20 starts at 10 mm is
-//! 4-17 % per probe, and at the Fine preset's 5 mm over six starts 3-10 %
-//! (force 0.5 %), against 39-52 % there without it; in the 2 ms means this
-//! test takes, 10-16 % against 36-51 % (`sweeps/dt_fine_damped.toml`). The
-//! noise stays over a fifth of the paper scheme's. About a minute on 2 cores:
+//! KNOWN FAILURE, ignored. Measured (2 threads, the case as shipped since
+//! 2026-12-24, with `acoustic_damping_time = 1e-3`): the mean force passes,
+//! 426.9 / 429.5 / 432.8 N/m at 1 / 0.25 / 0.1 ms (1.4 %); the noise,
+//! 0.10-0.34 / 0.16-0.33 / 0.15-0.51 q against the paper scheme's
+//! 0.48-0.63 q, is a fifth of it at 1 of the 15 probe runs; the smoothed
+//! peaks spread by 8 / 87 / 43 / 68 / 14 % (P1..P5; without the damping,
+//! 21-63 % on this start). A single start cannot settle the peak check:
+//! moving the keel by up to half a spacing moves the smoothed peaks by
+//! 21-63 % at 1 ms alone. Over twenty starts, to the case's 0.5 s, the
+//! damped case's 8 ms means spread by 4-17 % per probe and its 2 ms means
+//! by 19-48 %; without the damping the 0.1 ms peaks were 1.9-2.4x the 1 ms
+//! ones (five starts), nearly all of it the c = 20 m/s water ringing after
+//! 0.25 s, which the damping takes out. What is left sits at the spray
+//! root's passage over each probe, and shrinks with the spacing: at the
+//! Fine preset's 5 mm, six starts, the spread is 3-10 % in 8 ms means and
+//! 10-16 % in the 2 ms means this test takes (39-52 % and 36-51 % without
+//! the damping; `sweeps/dt_fine_damped.toml`). The noise stays over a
+//! fifth of the paper scheme's. About a minute on 2 cores:
 //! `cargo test --release --test wedge45_dt_convergence -- --ignored --nocapture`.
 //!
 //! The test that runs in CI checks the part of the growth that is now
 //! understood: after the impact the c = 20 m/s water rings under the
 //! wedge, a finer step damps it less, and `solver.acoustic_damping_time`
-//! holds that damping at the 1 ms step's (at l0 = 20 mm, one start).
+//! (the case's 1 ms, set to 0 for the undamped runs) holds that damping at
+//! the 1 ms step's (at l0 = 20 mm, one start).
 
 mod common;
 
@@ -78,7 +79,7 @@ fn spread(values: &[f64]) -> f64 {
 }
 
 #[test]
-#[ignore = "known failure: the smoothed peaks spread by 21-63% over max_dt 1 to 0.1 ms, the noise is not a fifth of the paper scheme's (docs/pressure.md)"]
+#[ignore = "known failure: the smoothed peaks spread by 8-87% over max_dt 1 to 0.1 ms on this start, the noise is not a fifth of the paper scheme's (docs/pressure.md)"]
 fn peaks_force_and_noise_converge_in_the_time_step() {
     let (paper, q_paper) = run_drop(&[
         "solver.max_dt=1e-3",
@@ -89,6 +90,8 @@ fn peaks_force_and_noise_converge_in_the_time_step() {
         "fluid.initial_pressure=\"zero\"",
         "solver.ppe_min_iterations=10",
         "solver.particle_shifting=0",
+        // The density source has no rate form to damp.
+        "solver.acoustic_damping_time=0",
     ]);
     let paper_noise: Vec<f64> = paper
         .probes
@@ -184,8 +187,9 @@ fn later_peaks(overrides: &[String]) -> f64 {
 /// (docs/pressure.md, "The water rings at a fine step"). About 20 s.
 #[test]
 fn an_acoustic_damping_time_takes_out_the_ringing_after_impact() {
-    let coarse = later_peaks(&["solver.max_dt=1e-3".to_string()]);
-    let fine = later_peaks(&["solver.max_dt=1e-4".to_string()]);
+    let undamped = "solver.acoustic_damping_time=0".to_string();
+    let coarse = later_peaks(&["solver.max_dt=1e-3".to_string(), undamped.clone()]);
+    let fine = later_peaks(&["solver.max_dt=1e-4".to_string(), undamped]);
     let damped = later_peaks(&[
         "solver.max_dt=1e-4".to_string(),
         "solver.acoustic_damping_time=1e-3".to_string(),

@@ -649,9 +649,14 @@ fn solver_section(ui: &mut egui::Ui, p: &mut PanelParams, state: &mut PanelState
                 "Artificial compressibility: the wedge cases use 20-40 m/s; water's \
                  1490 m/s makes the term vanish (docs/pressure.md)",
             );
+            // Only a compressible rate-form source has waves to damp (the
+            // case check refuses it otherwise): greyed out, and applied as 0.
+            let damping_acts =
+                state.sound_speed > 0.0 && state.pressure_source != PressureSource::Density;
             let mut damping_ms = state.acoustic_damping_time * 1e3;
             if ui
-                .add(
+                .add_enabled(
+                    damping_acts,
                     egui::Slider::new(&mut damping_ms, 0.0..=10.0)
                         .text("acoustic damping T_d [ms] (0: off; applies on reset)"),
                 )
@@ -659,10 +664,16 @@ fn solver_section(ui: &mut egui::Ui, p: &mut PanelParams, state: &mut PanelState
                     "With a low sound speed the water rings; the implicit step damps \
                      that less as the step shrinks. A step shorter than T_d adds the \
                      damping back, so a finer step damps the ringing as a step of \
-                     T_d does. For a time-step study set it to the coarsest step: \
-                     on the 45° drop at l0 = 5 mm the probe peaks (8 ms means) then \
-                     agree within 3-10 % from 1 to 0.1 ms, 39-52 % apart without it \
-                     (docs/pressure.md). Needs the mixed or higher-order source.",
+                     T_d does. The 45° drop sets 1 ms: its probe peaks (8 ms means) \
+                     then agree within 4-17 % from 1 to 0.1 ms at l0 = 10 mm and \
+                     3-10 % at 5 mm, against 1.9-2.4x and 39-52 % without it \
+                     (docs/pressure.md). For a study from a coarser step, set it \
+                     to that step. Needs the mixed or higher-order source.",
+                )
+                .on_disabled_hover_text(
+                    "Needs the mixed or higher-order source and a sound speed: \
+                     the density source and incompressible water have no rate form \
+                     to damp. Applied as 0.",
                 )
                 .changed()
             {
@@ -696,7 +707,11 @@ fn solver_section(ui: &mut egui::Ui, p: &mut PanelParams, state: &mut PanelState
                 case.solver.surface_condition = state.surface_condition;
                 case.solver.body_face = state.body_face;
                 case.solver.sound_speed = state.sound_speed;
-                case.solver.acoustic_damping_time = state.acoustic_damping_time;
+                case.solver.acoustic_damping_time = if damping_acts {
+                    state.acoustic_damping_time
+                } else {
+                    0.0
+                };
                 case.fluid.initial_pressure = state.initial_pressure;
                 // The condition chosen here is the case's own from now on.
                 state.case_surface = None;
