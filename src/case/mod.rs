@@ -130,7 +130,7 @@ pub const PRESETS: [Preset; 4] = [
     Preset {
         name: "balanced",
         label: "Balanced: l0 = 0.015 m, Courant 0.2, tolerance 1e-3",
-        measured: "0.20-0.68× real time; force +1.5% of Fine, P1..P5 peaks +15..+42% on means over 9 starts (+14..+23% in one run), probe noise 0.08-0.26 q",
+        measured: "0.20-0.68× real time; force +1.7% of Fine, P1..P5 peaks +18..+51% on means over 9 starts (+11..+59% in one run), probe noise 0.08-0.26 q",
         l0: 0.015,
         courant: 0.2,
         ppe_tolerance: 1e-3,
@@ -140,7 +140,7 @@ pub const PRESETS: [Preset; 4] = [
     Preset {
         name: "paper",
         label: "Paper: l0 = 0.01 m, Courant 0.2, tolerance 1e-6",
-        measured: "0.09-0.27× real time; force +0.2% of Fine, P1..P5 peaks -3..+24% on means over 9 starts (-6..+28% in one run), probe noise 0.06-0.36 q",
+        measured: "0.09-0.27× real time; force +0.6% of Fine, P1..P5 peaks -3..+26% on means over 9 starts (+1..+60% in one run), probe noise 0.06-0.40 q",
         l0: 0.01,
         courant: 0.2,
         ppe_tolerance: 1e-6,
@@ -150,7 +150,7 @@ pub const PRESETS: [Preset; 4] = [
     Preset {
         name: "fine",
         label: "Fine: l0 = 0.005 m, Courant 0.2, tolerance 1e-6 (slow)",
-        measured: "0.010-0.033× real time; the reference the others are measured against, probe noise 0.13-0.36 q",
+        measured: "0.010-0.033× real time; the reference the others are measured against, probe noise 0.15-0.34 q",
         l0: 0.005,
         courant: 0.2,
         ppe_tolerance: 1e-6,
