@@ -24,7 +24,7 @@ use super::{DropRequest, SceneRebuilt, SimClock, SimCommand, SimRun, SimStatus};
 use crate::case::{CaseFile, InitialPressure, MotionType};
 use crate::mps::{
     BodyFace, BodyMotion, LaplacianModel, LiveSettings, PressureSource, SurfaceCondition,
-    SurfaceDetection,
+    SurfaceDetection, acoustic_damping_can_act,
 };
 use crate::run::Run;
 use crate::signal::{
@@ -649,10 +649,9 @@ fn solver_section(ui: &mut egui::Ui, p: &mut PanelParams, state: &mut PanelState
                 "Artificial compressibility: the wedge cases use 20-40 m/s; water's \
                  1490 m/s makes the term vanish (docs/pressure.md)",
             );
-            // Only a compressible rate-form source has waves to damp (the
-            // case check refuses it otherwise): greyed out, and applied as 0.
-            let damping_acts =
-                state.sound_speed > 0.0 && state.pressure_source != PressureSource::Density;
+            // Greyed out, and applied as 0, where it cannot act (the case
+            // check would refuse it).
+            let damping_acts = acoustic_damping_can_act(state.pressure_source, state.sound_speed);
             let mut damping_ms = state.acoustic_damping_time * 1e3;
             if ui
                 .add_enabled(

@@ -664,28 +664,22 @@ impl CaseFile {
             Bound::AtLeast(0.0),
             Bound::AtMost(1.0),
         )?;
-        if s.acoustic_damping_time > 0.0 {
+        if s.acoustic_damping_time > 0.0
+            && !crate::mps::acoustic_damping_can_act(s.pressure_source, s.sound_speed)
+        {
             let why = if s.sound_speed <= 0.0 {
-                Some(
-                    "needs solver.sound_speed > 0: incompressible water has no compression waves to damp",
-                )
-            } else if s.pressure_source == crate::mps::PressureSource::Density {
-                Some(
-                    "needs a rate-form solver.pressure_source (\"mixed\" or \"higher_order\"): the density source has no rate form to damp",
-                )
+                "needs solver.sound_speed > 0: incompressible water has no compression waves to damp"
             } else {
-                None
+                "needs a rate-form solver.pressure_source (\"mixed\" or \"higher_order\"): the density source has no rate form to damp"
             };
-            if let Some(why) = why {
-                return Err(CaseError::Geometry {
-                    file: file.into(),
-                    key: "solver.acoustic_damping_time".into(),
-                    message: format!(
-                        "{} s {why}; set it to 0 or change that key",
-                        fmt_num(s.acoustic_damping_time)
-                    ),
-                });
-            }
+            return Err(CaseError::Geometry {
+                file: file.into(),
+                key: "solver.acoustic_damping_time".into(),
+                message: format!(
+                    "{} s {why}; set it to 0 or change that key",
+                    fmt_num(s.acoustic_damping_time)
+                ),
+            });
         }
         v.range(
             "solver.mixed_source_weight",

@@ -29,6 +29,7 @@ pub use neighbours::{Aabb, CellGrid, NeighbourList};
 pub use particles::{ParticleKind, Particles, PressureCondition};
 pub use settings::{
     BodyFace, LaplacianModel, PressureSource, SolverSettings, SurfaceCondition, SurfaceDetection,
+    acoustic_damping_can_act,
 };
 pub use simulation::{
     FluidProperties, LiveSettings, PhaseTimes, SimError, Simulation, SimulationSetup,

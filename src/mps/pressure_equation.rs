@@ -272,7 +272,7 @@ pub fn compressibility(settings: &SolverSettings, dt: f64) -> (f64, f64) {
 /// without a sound speed, and for the density source, which has no rate
 /// form to damp (the case refuses that combination).
 pub fn bulk_viscosity_time(settings: &SolverSettings, dt: f64) -> f64 {
-    if settings.sound_speed <= 0.0 || settings.pressure_source == PressureSource::Density {
+    if !super::acoustic_damping_can_act(settings.pressure_source, settings.sound_speed) {
         return 0.0;
     }
     (settings.acoustic_damping_time - dt).max(0.0)

@@ -219,6 +219,15 @@ pub struct SolverSettings {
     pub threads: usize,
 }
 
+/// Whether an acoustic damping time can act with this source and sound
+/// speed: only compressible water (`sound_speed > 0`) has compression
+/// waves, and only a rate-form source (`mixed`, `higher_order`) a rate to
+/// damp. The case check refuses a damping time where it cannot act, the
+/// pressure equation adds none, and the panel greys it out.
+pub fn acoustic_damping_can_act(source: PressureSource, sound_speed: f64) -> bool {
+    sound_speed > 0.0 && source != PressureSource::Density
+}
+
 impl SolverSettings {
     /// The free-surface threshold β of a particle of `kind`: the solids'
     /// for wall and body-surface particles, the fluid's for the rest.
