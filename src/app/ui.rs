@@ -14,7 +14,7 @@ use std::sync::mpsc::{Receiver, TryRecvError};
 use bevy::prelude::*;
 use bevy_egui::input::EguiWantsInput;
 use bevy_egui::{EguiContexts, EguiPrimaryContextPass, egui};
-use egui_plot::{ColorConflictHandling, Legend, Line, LineStyle, Plot, PlotPoints};
+use egui_plot::{ColorConflictHandling, Corner, Legend, Line, LineStyle, Plot, PlotPoints};
 
 use super::render::{
     COLOUR_BAR_HEIGHT, ColourField, ColourSettings, SceneView, SoftwareRenderer, viridis,
@@ -1172,11 +1172,14 @@ fn plots_section(ui: &mut egui::Ui, run: &RunHandle, falling: &mut FallingTheory
                 // drawn, the probe's own, where egui_plot's default would
                 // grey it for the faint line's different alpha. The entries
                 // keep the case's probe order (P1..P5, a wall's sensors from
-                // the floor up), not the names' alphabetical one.
+                // the floor up), not the names' alphabetical one. The legend
+                // sits top left: the newest samples are at the right edge,
+                // and before impact the lines lie along the bottom.
                 Plot::new("pressure")
                     .height(125.0)
                     .legend(
                         Legend::default()
+                            .position(Corner::LeftTop)
                             .color_conflict_handling(ColorConflictHandling::PickLast)
                             .follow_insertion_order(true),
                     )
@@ -1203,7 +1206,7 @@ fn plots_section(ui: &mut egui::Ui, run: &RunHandle, falling: &mut FallingTheory
                 let buckets = plot_runs(ui.available_width());
                 Plot::new("lengths")
                     .height(100.0)
-                    .legend(Legend::default())
+                    .legend(Legend::default().position(Corner::LeftTop))
                     .show(ui, |plot| {
                         for (k, &c) in lengths.iter().enumerate() {
                             let name = h.columns[c].trim_end_matches("[m]").to_string();
