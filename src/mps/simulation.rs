@@ -106,12 +106,25 @@ pub struct StepStats {
     pub phases: PhaseTimes,
 }
 
+/// What a user can do about a particle of `kind` leaving the domain: fluid
+/// that splashes out of an open tank can be deleted instead.
+fn escape_hint(kind: &ParticleKind) -> &'static str {
+    if *kind == ParticleKind::Fluid {
+        " (`solver.remove_escaped_fluid = true` deletes fluid that leaves the domain instead)"
+    } else {
+        ""
+    }
+}
+
 /// Why a step failed. The simulation keeps its state from before the
 /// failing step's end; it should not be stepped again.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum SimError {
     /// A particle left the domain.
-    #[error("{kind:?} particle {index} left the domain at ({x:.4}, {y:.4}) m at t = {time:.5} s")]
+    #[error(
+        "{kind:?} particle {index} left the domain at ({x:.4}, {y:.4}) m at t = {time:.5} s{}",
+        escape_hint(.kind)
+    )]
     LeftDomain {
         /// Particle index.
         index: usize,
@@ -1307,6 +1320,30 @@ fn max_speed(p: &Particles, body: Option<&RigidBody>) -> f64 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn fluid_leaving_the_domain_names_the_setting_that_removes_it() {
+        let left = |kind| {
+            SimError::LeftDomain {
+                index: 7,
+                kind,
+                x: 0.35,
+                y: 0.17,
+                time: 0.546,
+            }
+            .to_string()
+        };
+        let fluid = left(ParticleKind::Fluid);
+        assert!(fluid.starts_with("Fluid particle 7 left the domain at (0.3500, 0.1700) m"));
+        assert!(
+            fluid.contains("`solver.remove_escaped_fluid = true`"),
+            "{fluid}"
+        );
+        // The setting deletes fluid only: a wall or body particle leaving
+        // is a failure it cannot help.
+        let wall = left(ParticleKind::Wall);
+        assert!(!wall.contains("remove_escaped_fluid"), "{wall}");
+    }
 
     #[test]
     fn the_warm_start_extrapolates_where_both_solves_had_the_particle() {
