@@ -428,8 +428,9 @@ fn extrapolated_warm_start<'a>(p: &Particles, out: &'a mut Vec<f64>) -> &'a [f64
 /// The answer does not change the solution: the preconditioner's blocks
 /// are fixed by `ppe_blocks`, not by the threads, and the dot products add
 /// fixed chunks in order. It changes only the time: every
-/// conjugate-gradient iteration forks and joins four times, and on a small
-/// system that costs more than the second thread saves
+/// conjugate-gradient iteration forks and joins one to three times (the
+/// blocks' sweeps; the vector updates above 2048 rows), and on a small
+/// system that can cost more than the second thread saves
 /// (docs/benchmarks.md, "the solve on one thread when that is faster"). So the solve is
 /// timed per iteration both ways, one thread first, then all of them;
 /// after that it runs the faster way, and the other way once every
