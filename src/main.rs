@@ -118,9 +118,10 @@ struct Cli {
     /// `DIR/bench.json`.
     #[arg(long)]
     bench: bool,
-    /// Measure the sandbox's accuracy presets (l0 = 0.02 / 0.01 / 0.005 m) on
-    /// the 45° drop: wall time per simulated second and the results' distance
-    /// from the finest; with `--out DIR` also write `DIR/accuracy.json`.
+    /// Measure the sandbox's accuracy presets (Live, Balanced, Paper, Fine:
+    /// l0 = 0.02 / 0.015 / 0.01 / 0.005 m) on the 45° drop: wall time per
+    /// simulated second and the results' distance from Fine; with `--out DIR`
+    /// also write `DIR/accuracy.json`.
     #[arg(long, conflicts_with = "bench")]
     bench_accuracy: bool,
     /// Run the extremes matrix (60 pairwise cells of deadrise, drop height,
