@@ -26,6 +26,10 @@
 //! speed and the mean force within 1 % and 3 %). A millimetre of Live's
 //! spacing moves these by up to 10 points (docs/benchmarks.md, "Live's
 //! spacing and step moved a little"), so no choice of it settles the bar.
+//! Nor is it the three-start reference: Fine from Live's own 25 starts
+//! gives 5.45 4.85 4.32 3.98 3.68 q, within 3 % of the stored figures, and
+//! start by start Live lies at +15.9 +18.4 +18.5 +16.3 −4.8 % of it
+//! (standard errors 1–3 points; "Fine over Live's own 25 starts").
 //! `cargo test --release --test live_preset_accuracy -- --ignored`.
 
 use mps_lab::case::{CaseFile, DEFAULT_CASE, Preset};
