@@ -30,6 +30,12 @@
 //!   0.93 of Wagner's here, 0.93-1.27 over the six starts): a known
 //!   failure, ignored, `cargo test --release --test wedge30_probe_noise --
 //!   --ignored --nocapture`.
+//! - Both targets on the mean over where the lattice sits under the keel
+//!   (50 starts over one period, about two minutes): met, mean peaks 0.98 /
+//!   1.01 / 1.06 / 1.09 / 1.12 of Wagner's and mean noise 0.13-0.25 q. Per
+//!   run they are not: over 100 such starts 62 runs have a probe's peak
+//!   outside 15 % and 6 have P5's noise over 0.4 q (docs/pressure.md, "The
+//!   30° entry over a whole lattice period of starts").
 //! - The same peaks with `max_dt` 0.1 ms instead of the case's 0.5 ms: they
 //!   must stay within 15 % of the coarse step's. Measured (2 threads): they
 //!   rise by 30 / 29 / 29 / 16 / 60 %, to 1.26-1.49 of Wagner's: the wedge
@@ -221,6 +227,78 @@ fn smoothed_peaks_meet_the_target() {
         .map(|(k, p)| format!("P{}: smoothed peak {:.2} of Wagner's", k + 1, p / cp))
         .collect();
     assert!(failures.is_empty(), "{}", failures.join("\n"));
+}
+
+/// The same bars on the mean over where the lattice can sit under the
+/// keel: 50 starts, a checkerboard of keel offsets 0 to 4.5 mm higher × 0
+/// to 4.5 mm to the side in steps of 0.5 mm (0.1 `l0`), one solver thread
+/// each, two at a time (about two minutes on 2 cores). A single run's
+/// smoothed peaks lie anywhere in 0.91-1.47 of Wagner's (docs/pressure.md,
+/// "The 30° entry over a whole lattice period of starts"); their means
+/// over 100 starts are 0.97 / 1.01 / 1.07 / 1.09 / 1.12, and over either
+/// checkerboard of them P5 reads 1.12. Fewer starts than that are not
+/// even over the period: the four 5 × 5 grids in it read P5 at 1.06-1.18.
+#[test]
+fn on_the_mean_over_a_lattice_period_the_peaks_and_noise_meet_the_targets() {
+    let l0 = 0.005;
+    let starts: Vec<(f64, f64)> = (0..10)
+        .flat_map(|up| (0..10).map(move |side| (up, side)))
+        .filter(|(up, side)| (up + side) % 2 == 0)
+        .map(|(up, side)| (0.1 * l0 * up as f64, 0.1 * l0 * side as f64))
+        .collect();
+    assert_eq!(starts.len(), 50);
+    let next = std::sync::atomic::AtomicUsize::new(0);
+    let results = std::sync::Mutex::new(Vec::new());
+    std::thread::scope(|scope| {
+        for _ in 0..2 {
+            scope.spawn(|| {
+                loop {
+                    let k = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                    let Some(&(up, side)) = starts.get(k) else {
+                        break;
+                    };
+                    let set = [
+                        "solver.threads=1".to_string(),
+                        format!("wedge.drop_height={}", 0.005 + up),
+                        format!("wedge.keel_x={}", 0.5 + side),
+                    ];
+                    let set: Vec<&str> = set.iter().map(String::as_str).collect();
+                    let figures = run(&format!("keel {up:.4} m up, {side:.4} m right"), &set);
+                    results.lock().expect("no panic").push(figures);
+                }
+            });
+        }
+    });
+    let runs = results.into_inner().expect("no panic");
+    let cp = wagner_cp_theory(30f64.to_radians());
+    let n = runs.len() as f64;
+    let mean = |f: &dyn Fn(&Figures) -> f64| runs.iter().map(f).sum::<f64>() / n;
+    let peaks: Vec<f64> = (0..5)
+        .map(|k| mean(&|r| r.smoothed_peaks[k]) / cp)
+        .collect();
+    let noise: Vec<f64> = (0..5).map(|k| mean(&|r| r.noise[k])).collect();
+    let within = runs
+        .iter()
+        .filter(|r| {
+            r.smoothed_peaks
+                .iter()
+                .all(|p| (p / cp - 1.0).abs() <= 0.15)
+        })
+        .count();
+    println!(
+        "{} starts: mean smoothed peaks {peaks:.3?} of Wagner's, mean noise {noise:.2?} q; \
+         {within} runs with every probe within 15 %",
+        runs.len()
+    );
+    for k in 0..5 {
+        assert!(
+            (peaks[k] - 1.0).abs() <= 0.15,
+            "P{}: mean smoothed peak {:.3} of Wagner's",
+            k + 1,
+            peaks[k]
+        );
+        assert!(noise[k] <= 0.4, "P{}: mean noise {:.2} q", k + 1, noise[k]);
+    }
 }
 
 #[test]
