@@ -18,9 +18,11 @@
 //! peaks spread by 8 / 87 / 43 / 68 / 14 % (P1..P5; without the damping,
 //! 21-63 % on this start). A single start cannot settle the peak check:
 //! moving the keel by up to half a spacing moves the smoothed peaks by
-//! 21-63 % at 1 ms alone. Over twenty starts, to the case's 0.5 s, the
-//! damped case's 8 ms means spread by 4-17 % per probe and its 2 ms means
-//! by 19-48 %; without the damping the 0.1 ms peaks were 1.9-2.4x the 1 ms
+//! 21-63 % at 1 ms alone. Over 50 starts across a whole lattice period
+//! (`sweeps/dt_ensemble_period.toml`, to 0.3 s) the 2 ms means this test
+//! takes spread by 17-45 % per probe and the 8 ms means by 10-17 %, the
+//! force by 1.8 % (over twenty narrower starts to 0.5 s: 19-48 % and
+//! 4-17 %); without the damping the 0.1 ms peaks were 1.9-2.4x the 1 ms
 //! ones (five starts), nearly all of it the c = 20 m/s water ringing after
 //! 0.25 s, which the damping takes out. What is left sits at the spray
 //! root's passage over each probe, and shrinks with the spacing: at the
