@@ -136,7 +136,9 @@ struct Cli {
 enum Command {
     /// Run every point of a sweep file (a grid of `--set` values on a base
     /// case), score each against the file's reference, and write
-    /// `sweep.csv`, `sweep.md` and `sweep.png` (docs/trade.md).
+    /// `sweep.csv`, `sweep.md` and `sweep.png`, and with `starts` each
+    /// group's means over its starts in `starts.csv` and `starts.md`
+    /// (docs/trade.md).
     Sweep(SweepArgs),
 }
 

@@ -216,6 +216,96 @@ finest = { "solver.l0" = 0.015 }
     assert!(coarse > 0.0, "the coarse point differs");
 }
 
+/// Two groups (the pressure solve's tolerance) of two starts each (a 2 × 2
+/// checkerboard of the keel's start): `starts.csv` holds each group's
+/// means over its runs, which this test recomputes from the runs' own
+/// records.
+#[test]
+fn a_sweep_with_starts_gives_each_group_its_means_over_them() {
+    let dir = tempfile::tempdir().expect("temp dir");
+    let file = write(
+        dir.path(),
+        "starts.toml",
+        r#"
+base = "cases/wedge30_constant_velocity.toml"
+reference = "wagner"
+starts = ["height", "side"]
+start_pattern = "checkerboard"
+peak_window = 4e-3
+
+[set]
+"solver.threads" = 1
+"solver.l0" = 0.02
+
+[vary]
+"solver.ppe_tolerance" = [1e-3, 1e-6]
+height = { "wedge.drop_height" = [0.005, 0.01], "case.end_time" = [0.045, 0.05] }
+side = { "wedge.keel_x" = [0.5, 0.51] }
+"#,
+    );
+    let out = dir.path().join("out");
+    let run = mps_lab(&["sweep", &file, "--out", &out.display().to_string()]);
+    let stderr = String::from_utf8_lossy(&run.stderr);
+    assert!(run.status.success(), "{stderr}");
+    check_tables(&out, 4);
+
+    let text = std::fs::read_to_string(out.join("starts.csv")).expect("starts.csv");
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines.next().expect("header").split(',').collect();
+    let rows: Vec<Vec<&str>> = lines.map(|l| l.split(',').collect()).collect();
+    assert_eq!(rows.len(), 2, "one row per tolerance:\n{text}");
+    let at = |name: &str| {
+        header
+            .iter()
+            .position(|c| *c == name)
+            .unwrap_or_else(|| panic!("no {name} in {header:?}"))
+    };
+    let value = |row: &[&str], name: &str| -> f64 {
+        row[at(name)]
+            .parse()
+            .unwrap_or_else(|_| panic!("{name}: {row:?}"))
+    };
+    assert_eq!(rows[0][at("solver.ppe_tolerance")], "0.001");
+    assert_eq!(rows[0][at("unit")], "q");
+
+    // Each group's points are 0-1 and 2-3 (the start varies fastest).
+    for (g, row) in rows.iter().enumerate() {
+        assert_eq!(value(row, "completed"), 2.0);
+        let mut peaks = Vec::new();
+        let mut noise = Vec::new();
+        for k in [2 * g, 2 * g + 1] {
+            let point = out.join(format!("points/{k}"));
+            let csv = std::fs::read_to_string(point.join("probes.csv")).expect("probes.csv");
+            let history =
+                mps_lab::run::ProbeHistory::parse_csv(&csv, "probes.csv").expect("parses");
+            let p3 = history.column("P3[").expect("P3");
+            let times: Vec<f64> = history.rows.iter().map(|r| r[0]).collect();
+            let values: Vec<f64> = history.rows.iter().map(|r| r[p3]).collect();
+            let q = 0.5 * 1000.0 * 1.0; // ½ρV² at the case's 1 m/s
+            let peak = mps_lab::signal::noise_figure(&times, &values, 4e-3).smoothed_max;
+            let rms = mps_lab::signal::noise_figure(&times, &values, 2e-3).noise;
+            peaks.push(peak / q);
+            noise.push(rms / q);
+        }
+        let mean = (peaks[0] + peaks[1]) / 2.0;
+        // The sample deviation of two values is |a − b|/√2; over √2.
+        let se = (peaks[0] - peaks[1]).abs() / 2.0;
+        let close = |a: f64, b: f64| (a - b).abs() <= 1e-6 * b.abs().max(1e-9);
+        assert!(close(value(row, "peak_P3_mean"), mean), "{row:?} {peaks:?}");
+        assert!(close(value(row, "peak_P3_se"), se), "{row:?} {peaks:?}");
+        assert!(close(value(row, "peak_P3_max"), peaks[0].max(peaks[1])));
+        assert!(close(
+            value(row, "noise_P3_mean"),
+            (noise[0] + noise[1]) / 2.0
+        ));
+        assert!(mean > 1.0, "a peak of some q: {mean}");
+    }
+    let md = std::fs::read_to_string(out.join("starts.md")).expect("starts.md");
+    assert!(md.contains("of Wagner's Cp_max 7.40"), "{md}");
+    assert!(md.contains("How far the groups' means lie apart"), "{md}");
+    assert!(md.contains("| 1e-6 | 2 of 2 |"), "{md}");
+}
+
 /// A bad sweep file exits 2 with a message naming the file and the key.
 fn refused(text: &str, key: &str) {
     let dir = tempfile::tempdir().expect("temp dir");

@@ -8,6 +8,9 @@
 //! base = "../cases/dam_break.toml"   # relative to this file, or a shipped case
 //! reference = "martin_moyce"         # hydrostatic | martin_moyce | wagner | fine
 //! # finest = { "solver.l0" = 0.005 } # reference = "fine": the point scored against
+//! # starts = ["height", "side"]      # [vary] entries that only move the start
+//! # start_pattern = "checkerboard"   # grid (default) | checkerboard: half of them
+//! # peak_window = 8e-3               # s, the starts table's peak smoothing
 //!
 //! [set]                              # fixed `--set` overrides
 //! "solver.threads" = 1
@@ -24,8 +27,18 @@
 //! appended and flushed as each point ends), `DIR/sweep.md` and
 //! `DIR/sweep.png`. A point whose folder holds a finished `summary.json`
 //! (status `completed` or `failed: …`) for the same case is not run again.
+//!
+//! With `starts`, every combination of the other `[vary]` entries is a
+//! group run from each start (the keel moved by fractions of a spacing,
+//! say), and `DIR/starts.csv` and `DIR/starts.md` give each group's means
+//! over its runs with their standard errors (`starts.rs`): one run's probe
+//! peaks depend on where the particle lattice sits, so the mean over a
+//! lattice period of starts is the figure to quote.
 
 mod plot;
+mod starts;
+
+pub use starts::{RunFigures, Stat};
 
 use std::fmt::Write as _;
 use std::fs::File;
@@ -162,6 +175,23 @@ struct RawSweep {
     #[serde(default)]
     set: toml::Table,
     vary: toml::Table,
+    #[serde(default)]
+    starts: Vec<String>,
+    #[serde(default)]
+    start_pattern: Option<StartPattern>,
+    #[serde(default)]
+    peak_window: Option<f64>,
+}
+
+/// Which combinations of the start dimensions run.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum StartPattern {
+    /// Every combination.
+    Grid,
+    /// The combinations whose start indices sum to an even number: half of
+    /// the grid, spread evenly over it.
+    Checkerboard,
 }
 
 /// One combination of the varied values.
@@ -196,6 +226,18 @@ pub struct Sweep {
     pub points: Vec<Point>,
     /// For `reference = "fine"`: the index of the finest point.
     pub finest: Option<usize>,
+    /// The `[vary]` entries that are starts (`starts`): each combination of
+    /// the other entries runs from every start, and `starts.md` gives its
+    /// means over them. Empty: no means over starts.
+    pub starts: Vec<String>,
+    /// Per varied key: whether it belongs to a start entry.
+    pub start_keys: Vec<bool>,
+    /// Which combinations of the starts run.
+    pub start_pattern: StartPattern,
+    /// The width the starts table smooths each probe's peak over, s
+    /// (`peak_window`; each point's case's `output.noise_window` if not
+    /// given). Either is widened to two steps where a run's steps are longer.
+    pub peak_window: Option<f64>,
 }
 
 /// A value as `--set` takes it (TOML: strings quoted).
@@ -308,6 +350,7 @@ impl Sweep {
         let mut keys: Vec<String> = Vec::new();
         let mut values: Vec<Vec<toml::Value>> = Vec::new();
         let mut dimensions: Vec<Vec<usize>> = Vec::new();
+        let mut dimension_names: Vec<String> = Vec::new();
         let value_list = |key: &str, v: &toml::Value| match v {
             toml::Value::Array(list) if !list.is_empty() => Ok(list.clone()),
             toml::Value::Array(_) => Err(key_error(key, "the list of values is empty".into())),
@@ -384,20 +427,71 @@ impl Sweep {
                 values.push(list);
             }
             dimensions.push(dimension);
+            dimension_names.push(name.clone());
+        }
+
+        for (i, name) in raw.starts.iter().enumerate() {
+            if !dimension_names.contains(name) {
+                return Err(key_error(
+                    "starts",
+                    format!(
+                        "`{name}` is not an entry of [vary] (its entries: {})",
+                        dimension_names.join(", ")
+                    ),
+                ));
+            }
+            if raw.starts[..i].contains(name) {
+                return Err(key_error("starts", format!("`{name}` is named twice")));
+            }
+        }
+        if raw.start_pattern.is_some() && raw.starts.is_empty() {
+            return Err(key_error(
+                "start_pattern",
+                "needs `starts`, the [vary] entries the pattern is laid over".into(),
+            ));
+        }
+        if let Some(w) = raw.peak_window
+            && !(w.is_finite() && w > 0.0)
+        {
+            return Err(key_error(
+                "peak_window",
+                format!("must be a positive width in seconds, found {w}"),
+            ));
+        }
+        let start_pattern = raw.start_pattern.unwrap_or(StartPattern::Grid);
+        let start_dimension: Vec<bool> = dimension_names
+            .iter()
+            .map(|n| raw.starts.contains(n))
+            .collect();
+        let mut start_keys = vec![false; keys.len()];
+        for (dimension, &start) in dimensions.iter().zip(&start_dimension) {
+            for &j in dimension {
+                start_keys[j] = start;
+            }
         }
 
         let lengths: Vec<usize> = dimensions.iter().map(|d| values[d[0]].len()).collect();
         let count: usize = lengths.iter().product();
         let mut points = Vec::with_capacity(count);
-        for index in 0..count {
-            let mut rest = index;
+        for cell in 0..count {
+            let mut rest = cell;
             let mut chosen = vec![toml::Value::Boolean(false); keys.len()];
-            for (dimension, &len) in dimensions.iter().zip(&lengths).rev() {
+            let mut start_sum = 0;
+            for ((dimension, &len), &start) in
+                dimensions.iter().zip(&lengths).zip(&start_dimension).rev()
+            {
                 for &j in dimension {
                     chosen[j] = values[j][rest % len].clone();
                 }
+                if start {
+                    start_sum += rest % len;
+                }
                 rest /= len;
             }
+            if start_pattern == StartPattern::Checkerboard && start_sum % 2 == 1 {
+                continue;
+            }
+            let index = points.len();
             let overrides = assignments(&fixed, &keys, &chosen);
             let case = try_case(&overrides).map_err(|e| {
                 key_error(
@@ -471,6 +565,10 @@ impl Sweep {
             keys,
             points,
             finest,
+            starts: raw.starts,
+            start_keys,
+            start_pattern,
+            peak_window: raw.peak_window,
         })
     }
 
@@ -600,6 +698,8 @@ pub struct Row {
     pub noise: Vec<Option<f64>>,
     /// Whether on the Pareto front of error against wall time.
     pub pareto: bool,
+    /// For a sweep with `starts`: what the table of means over starts reads.
+    pub figures: Option<RunFigures>,
     /// Why the error is missing, or the failure's reason.
     pub note: String,
 }
@@ -664,6 +764,8 @@ fn fine_reference(record: Record, case: &CaseFile) -> FineReference {
 struct Scorer<'a> {
     sweep: &'a Sweep,
     noise_columns: Vec<String>,
+    /// The pressure columns among them (the table of means over starts).
+    pressure_columns: Vec<String>,
     finest: Option<FineReference>,
 }
 
@@ -676,7 +778,7 @@ impl<'a> Scorer<'a> {
             .iter()
             .max_by(|a, b| a.case.solver.l0.total_cmp(&b.case.solver.l0))
             .expect("a sweep has points");
-        let noise_columns = build_scene(&coarsest.case, &sweep.base_source)
+        let noise_columns: Vec<String> = build_scene(&coarsest.case, &sweep.base_source)
             .map(|scene| {
                 scene
                     .probes
@@ -686,9 +788,15 @@ impl<'a> Scorer<'a> {
                     .collect()
             })
             .unwrap_or_default();
+        let pressure_columns = noise_columns
+            .iter()
+            .filter(|c| c.ends_with("[Pa]"))
+            .cloned()
+            .collect();
         Self {
             sweep,
             noise_columns,
+            pressure_columns,
             finest: None,
         }
     }
@@ -771,6 +879,15 @@ impl<'a> Scorer<'a> {
                     .find(|p| p["column"].as_str() == Some(c))
                     .and_then(|p| p["noise"]["noise"].as_f64());
             }
+        }
+        if !self.sweep.starts.is_empty() {
+            row.figures = Some(RunFigures::from_record(
+                &record.history,
+                s,
+                &point.case,
+                &self.pressure_columns,
+                self.sweep.peak_window,
+            ));
         }
         match self.error(point, &record) {
             Ok((error, components)) => {
@@ -1101,7 +1218,19 @@ fn write_tables(
         path: png_path.display().to_string(),
         source: std::io::Error::other(e),
     })?;
-    Ok(vec![csv_path, md_path, png_path])
+    let mut files = vec![csv_path, md_path, png_path];
+    if !sweep.starts.is_empty() {
+        let columns = &scorer.pressure_columns;
+        let groups = starts::group(sweep, rows, columns.len());
+        let csv_path = out.join("starts.csv");
+        crate::run::write_atomically(&csv_path, starts::csv(&groups, columns).as_bytes())
+            .map_err(io(&csv_path))?;
+        let md_path = out.join("starts.md");
+        let md = starts::markdown(sweep, &groups, columns);
+        crate::run::write_atomically(&md_path, md.as_bytes()).map_err(io(&md_path))?;
+        files.extend([csv_path, md_path]);
+    }
+    Ok(files)
 }
 
 /// A number with about four significant digits.
@@ -1189,6 +1318,13 @@ fn markdown(sweep: &Sweep, scorer: &Scorer, rows: &[Row]) -> String {
         for r in notes {
             let _ = writeln!(s, "- point {}: {}", r.index, r.note);
         }
+    }
+    if !sweep.starts.is_empty() {
+        let _ = writeln!(
+            s,
+            "\nMeans over the starts ({}) of each group of the other values: `starts.md`, `starts.csv`.",
+            sweep.starts.join(" × ")
+        );
     }
     if !scorer.noise_columns.is_empty() {
         let _ = writeln!(
@@ -1327,5 +1463,80 @@ tank = { "tank.width" = [1.0, 1.4], "fluid_block.0.x_max" = [1.0, 1.4], "wedge.k
         mark_pareto(&mut rows);
         let front: Vec<usize> = rows.iter().filter(|r| r.pareto).map(|r| r.index).collect();
         assert_eq!(front, [0, 1, 3]);
+    }
+
+    #[test]
+    fn a_checkerboard_of_starts_keeps_the_even_cells_of_each_group() {
+        let text = r#"
+base = "cases/wedge30_constant_velocity.toml"
+reference = "wagner"
+starts = ["height", "wedge.keel_x"]
+start_pattern = "checkerboard"
+[vary]
+"solver.max_dt" = [5e-4, 2.5e-4]
+height = { "wedge.drop_height" = [0.005, 0.0055, 0.006], "case.end_time" = [0.05, 0.0505, 0.051] }
+"wedge.keel_x" = [0.5, 0.5005]
+"#;
+        let sweep = Sweep::parse(text, "s.toml", Path::new("no-such-folder")).expect("parses");
+        assert_eq!(sweep.start_keys, [false, true, true, true]);
+        // Of each max_dt's 3 × 2 starts, the cells (0,0), (1,1), (2,0).
+        let labels = point_labels(&sweep);
+        let starts: Vec<(&str, &str)> = labels
+            .iter()
+            .map(|l| (l[1].as_str(), l[3].as_str()))
+            .collect();
+        assert_eq!(
+            starts,
+            [
+                ("0.005", "0.5"),
+                ("0.0055", "0.5005"),
+                ("0.006", "0.5"),
+                ("0.005", "0.5"),
+                ("0.0055", "0.5005"),
+                ("0.006", "0.5"),
+            ]
+        );
+        assert_eq!(labels[2][0], "5e-4");
+        assert_eq!(labels[3][0], "2.5e-4");
+        let indices: Vec<usize> = sweep.points.iter().map(|p| p.index).collect();
+        assert_eq!(indices, [0, 1, 2, 3, 4, 5], "points numbered as kept");
+        assert_eq!(sweep.points[1].case.case.end_time, 0.0505);
+
+        let refuse = |from: &str, to: &str, key: &str, says: &str| {
+            let bad = text.replace(from, to);
+            let e = Sweep::parse(&bad, "s.toml", Path::new(".")).expect_err("refused");
+            let m = e.to_string();
+            assert!(m.contains(key) && m.contains(says), "{m}");
+        };
+        refuse(
+            "\"height\", \"wedge",
+            "\"heigth\", \"wedge",
+            "`starts`",
+            "not an entry of [vary]",
+        );
+        refuse(
+            "\"height\", \"wedge.keel_x\"",
+            "\"height\", \"height\"",
+            "`starts`",
+            "twice",
+        );
+        refuse(
+            "starts = [\"height\", \"wedge.keel_x\"]",
+            "",
+            "`start_pattern`",
+            "needs `starts`",
+        );
+        refuse(
+            "\"checkerboard\"",
+            "\"diagonal\"",
+            "start_pattern",
+            "unknown variant",
+        );
+        refuse(
+            "[vary]",
+            "peak_window = -1.0\n[vary]",
+            "`peak_window`",
+            "positive",
+        );
     }
 }
