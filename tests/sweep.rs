@@ -300,6 +300,49 @@ side = { "wedge.keel_x" = [0.5, 0.51] }
         ));
         assert!(mean > 1.0, "a peak of some q: {mean}");
     }
+    // The mean smoothed signal of the second group at 10 ms after impact
+    // (sampled every 4 ms / 20), against the two runs' own signals there.
+    let series = std::fs::read_to_string(out.join("starts/1.csv")).expect("starts/1.csv");
+    let header: Vec<&str> = series.lines().next().expect("header").split(',').collect();
+    assert_eq!(header[0], "t_after_impact[s]");
+    let p3 = header
+        .iter()
+        .position(|c| *c == "P3_mean[q]")
+        .expect("P3_mean");
+    let row: Vec<f64> = series
+        .lines()
+        .nth(1 + 50)
+        .expect("a row at 10 ms")
+        .split(',')
+        .map(|v| v.parse().expect("number"))
+        .collect();
+    assert!((row[0] - 0.01).abs() < 1e-12, "{row:?}");
+    let mut at_10ms = Vec::new();
+    for k in [2, 3] {
+        let point = out.join(format!("points/{k}"));
+        let csv = std::fs::read_to_string(point.join("probes.csv")).expect("probes.csv");
+        let history = mps_lab::run::ProbeHistory::parse_csv(&csv, "probes.csv").expect("parses");
+        let summary: serde_json::Value = serde_json::from_str(
+            &std::fs::read_to_string(point.join("summary.json")).expect("summary"),
+        )
+        .expect("json");
+        let t = summary["wedge"]["impact_time"].as_f64().expect("impact") + 0.01;
+        let c = history.column("P3[").expect("P3");
+        let times: Vec<f64> = history.rows.iter().map(|r| r[0]).collect();
+        let values: Vec<f64> = history.rows.iter().map(|r| r[c]).collect();
+        let smoothed = mps_lab::signal::moving_mean(&times, &values, 4e-3);
+        let j = times.iter().position(|&x| x >= t).expect("reached") - 1;
+        let a = (t - times[j]) / (times[j + 1] - times[j]);
+        at_10ms.push((smoothed[j] + a * (smoothed[j + 1] - smoothed[j])) / 500.0);
+    }
+    let expected = (at_10ms[0] + at_10ms[1]) / 2.0;
+    assert!(
+        (row[p3] - expected).abs() <= 1e-6 * expected.abs(),
+        "{} against {at_10ms:?}",
+        row[p3]
+    );
+    assert!(out.join("starts/1.png").is_file());
+
     let md = std::fs::read_to_string(out.join("starts.md")).expect("starts.md");
     assert!(md.contains("of Wagner's Cp_max 7.40"), "{md}");
     assert!(md.contains("How far the groups' means lie apart"), "{md}");

@@ -1229,6 +1229,25 @@ fn write_tables(
         let md = starts::markdown(sweep, &groups, columns);
         crate::run::write_atomically(&md_path, md.as_bytes()).map_err(io(&md_path))?;
         files.extend([csv_path, md_path]);
+        let folder = out.join("starts");
+        std::fs::create_dir_all(&folder).map_err(io(&folder))?;
+        let wagner = starts::wagner_cp(sweep, &groups);
+        for (g, group) in groups.groups.iter().enumerate() {
+            let Some(text) = starts::series_csv(group, columns, groups.unit) else {
+                continue;
+            };
+            let path = folder.join(format!("{g}.csv"));
+            crate::run::write_atomically(&path, text.as_bytes()).map_err(io(&path))?;
+            let png = folder.join(format!("{g}.png"));
+            let title = starts::series_title(sweep, &groups, g);
+            plot::draw_starts(&png, &title, group, columns, groups.unit, wagner).map_err(|e| {
+                SweepError::Output {
+                    path: png.display().to_string(),
+                    source: std::io::Error::other(e),
+                }
+            })?;
+            files.extend([path, png]);
+        }
     }
     Ok(files)
 }

@@ -195,6 +195,109 @@ pub fn draw(path: &Path, sweep: &Sweep, rows: &[Row]) -> Result<(), String> {
     root.present().map_err(|e| e.to_string())
 }
 
+/// `starts/<g>.png`: a group's mean smoothed probe signals after impact,
+/// each in a band of ±2 standard errors, and Wagner's Cp_max where known.
+pub fn draw_starts(
+    path: &Path,
+    title: &str,
+    group: &super::starts::Group,
+    columns: &[String],
+    unit: &str,
+    wagner: Option<f64>,
+) -> Result<(), String> {
+    register_font()?;
+    let root = BitMapBackend::new(path, (1100, 640)).into_drawing_area();
+    root.fill(&WHITE).map_err(|e| e.to_string())?;
+    let step = group.series_step;
+    let len = group.series.iter().map(Vec::len).max().unwrap_or(0);
+    let t1 = (len.max(2) - 1) as f64 * step * 1e3;
+    let top = group
+        .series
+        .iter()
+        .flatten()
+        .map(|(m, e)| m + 2.0 * e)
+        .chain(wagner)
+        .fold(0.0, f64::max)
+        * 1.1;
+    let bottom = group
+        .series
+        .iter()
+        .flatten()
+        .map(|(m, e)| m - 2.0 * e)
+        .fold(0.0, f64::min);
+    let mut chart = ChartBuilder::on(&root)
+        .caption(title, (FAMILY, 20))
+        .margin(18)
+        .x_label_area_size(50)
+        .y_label_area_size(70)
+        .build_cartesian_2d(0.0..t1.max(1e-3), bottom..top.max(1e-9))
+        .map_err(|e| e.to_string())?;
+    chart
+        .configure_mesh()
+        .x_desc("time after impact, ms")
+        .y_desc(format!("smoothed pressure, {unit}"))
+        .label_style((FAMILY, 15))
+        .axis_desc_style((FAMILY, 17))
+        .light_line_style(RGBColor(235, 235, 235))
+        .draw()
+        .map_err(|e| e.to_string())?;
+    let names = columns.iter().map(|c| c.split('[').next().unwrap_or(c));
+    for (j, (name, series)) in names.zip(&group.series).enumerate() {
+        if series.is_empty() {
+            continue;
+        }
+        let colour = PALETTE[j % PALETTE.len()];
+        let t = |k: usize| k as f64 * step * 1e3;
+        let mut band: Vec<(f64, f64)> = series
+            .iter()
+            .enumerate()
+            .map(|(k, (m, e))| (t(k), m + 2.0 * e))
+            .collect();
+        band.extend(
+            series
+                .iter()
+                .enumerate()
+                .rev()
+                .map(|(k, (m, e))| (t(k), m - 2.0 * e)),
+        );
+        chart
+            .draw_series(std::iter::once(Polygon::new(
+                band,
+                colour.mix(0.2).filled(),
+            )))
+            .map_err(|e| e.to_string())?;
+        chart
+            .draw_series(LineSeries::new(
+                series.iter().enumerate().map(|(k, (m, _))| (t(k), *m)),
+                colour.stroke_width(2),
+            ))
+            .map_err(|e| e.to_string())?
+            .label(name.to_string())
+            .legend(move |(x, y)| {
+                PathElement::new(vec![(x, y), (x + 20, y)], colour.stroke_width(2))
+            });
+    }
+    if let Some(cp) = wagner {
+        chart
+            .draw_series(LineSeries::new(
+                [(0.0, cp), (t1, cp)],
+                FRONT.stroke_width(1),
+            ))
+            .map_err(|e| e.to_string())?
+            .label(format!("Wagner's Cp_max {cp:.2}"))
+            .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], FRONT.stroke_width(1)));
+    }
+    chart
+        .configure_series_labels()
+        .position(SeriesLabelPosition::UpperLeft)
+        .background_style(WHITE.mix(0.85))
+        .border_style(RGBColor(180, 180, 180))
+        .label_font((FAMILY, 15))
+        .draw()
+        .map_err(|e| e.to_string())?;
+    root.present().map_err(|e| e.to_string())
+}
+
 /// An axis tick's value to three significant digits, without the
 /// round-off a log axis leaves in it (0.6000000000000001 reads 0.6).
 fn tick_label(v: f64) -> String {

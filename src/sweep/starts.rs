@@ -10,7 +10,7 @@
 use std::fmt::Write as _;
 
 use crate::run::ProbeHistory;
-use crate::signal::noise_figure;
+use crate::signal::{moving_mean, noise_figure};
 use crate::validation::{mean_over, wagner_cp_theory, wedge_entry};
 
 use super::{Reference, Row, Sweep, csv_field, number, short};
@@ -30,6 +30,38 @@ pub struct RunFigures {
     pub noise: Vec<Option<f64>>,
     /// The width the peaks were smoothed over, s (the widest of the columns').
     pub peak_window: f64,
+    /// Each pressure column's moving mean over the peak window, Pa, sampled
+    /// every `series_step` from impact to the record's end.
+    pub series: Vec<Vec<f64>>,
+    /// The sampling step of `series`, s: a twentieth of the asked window.
+    pub series_step: f64,
+}
+
+/// `values` at `from`, `from + step`, … up to the last of `times`, linearly
+/// interpolated (held at the ends).
+fn sample(times: &[f64], values: &[f64], from: f64, step: f64) -> Vec<f64> {
+    let Some(&end) = times.last() else {
+        return Vec::new();
+    };
+    let mut out = Vec::new();
+    let mut j = 0;
+    for k in 0.. {
+        let t = from + k as f64 * step;
+        if t > end {
+            break;
+        }
+        while j + 1 < times.len() && times[j + 1] < t {
+            j += 1;
+        }
+        let v = if t <= times[0] || j + 1 == times.len() {
+            values[j]
+        } else {
+            let a = (t - times[j]) / (times[j + 1] - times[j]);
+            values[j] + a * (values[j + 1] - values[j])
+        };
+        out.push(v);
+    }
+    out
 }
 
 impl RunFigures {
@@ -64,27 +96,38 @@ impl RunFigures {
             .filter(|m| m.is_finite());
         let times: Vec<f64> = history.rows.iter().map(|r| r[0]).collect();
         let noise_window = case.output.noise_window;
+        let window = peak_window.unwrap_or(noise_window);
         let mut figures = Self {
             dynamic,
             impact_speed,
             mean_force_after_impact,
+            series_step: window / 20.0,
             ..Self::default()
         };
         for name in pressure_columns {
             let Some(k) = history.columns.iter().position(|c| c == name) else {
                 figures.peaks.push(None);
                 figures.noise.push(None);
+                figures.series.push(Vec::new());
                 continue;
             };
             let values: Vec<f64> = history.rows.iter().map(|r| r[k]).collect();
             let noise = noise_figure(&times, &values, noise_window);
-            let peak = match peak_window {
-                Some(w) if w != noise_window => noise_figure(&times, &values, w),
-                _ => noise,
+            let peak = if window == noise_window {
+                noise
+            } else {
+                noise_figure(&times, &values, window)
             };
             figures.peak_window = figures.peak_window.max(peak.window);
             figures.peaks.push(Some(peak.smoothed_max));
             figures.noise.push(Some(noise.noise));
+            figures.series.push(match impact_time {
+                Some(t0) => {
+                    let smoothed = moving_mean(&times, &values, peak.window);
+                    sample(&times, &smoothed, t0, figures.series_step)
+                }
+                None => Vec::new(),
+            });
         }
         figures
     }
@@ -151,6 +194,24 @@ pub struct Group {
     pub peaks: Vec<Option<Stat>>,
     /// Each pressure column's noise, in `unit`.
     pub noise: Vec<Option<Stat>>,
+    /// The mean over the runs of each pressure column's smoothed signal
+    /// from impact, with its standard error, in `unit` (empty where the
+    /// runs have no impact or were sampled at different steps).
+    pub series: Vec<Vec<(f64, f64)>>,
+    /// Its sampling step, s.
+    pub series_step: f64,
+}
+
+impl Group {
+    /// Each pressure column's largest mean smoothed signal: the peak of the
+    /// mean over the starts, which the starts' scatter in time and height
+    /// does not lift as it lifts the mean of the runs' own peaks.
+    pub fn peaks_of_mean(&self) -> Vec<Option<f64>> {
+        self.series
+            .iter()
+            .map(|s| s.iter().map(|(m, _)| *m).reduce(f64::max))
+            .collect()
+    }
 }
 
 /// The groups of a sweep's rows, and the unit their pressures are in.
@@ -221,9 +282,31 @@ pub fn group(sweep: &Sweep, rows: &[Row], columns: usize) -> Groups {
                         })
                         .collect()
                 };
+            let series_step = figures.first().map_or(0.0, |f| f.series_step);
+            let same_step = figures.iter().all(|f| f.series_step == series_step);
+            let series = (0..columns)
+                .map(|j| {
+                    let runs: Vec<(&Vec<f64>, f64)> = figures
+                        .iter()
+                        .filter_map(|f| Some((f.series.get(j)?, scale(f)?)))
+                        .collect();
+                    let len = runs.iter().map(|(v, _)| v.len()).min().unwrap_or(0);
+                    if !same_step || runs.len() < figures.len() || len == 0 {
+                        return Vec::new();
+                    }
+                    (0..len)
+                        .map(|k| {
+                            let s = Stat::of(runs.iter().map(|(v, q)| v[k] / q)).expect("finite");
+                            (s.mean, s.se)
+                        })
+                        .collect()
+                })
+                .collect();
             Group {
                 values,
                 points: members.len(),
+                series,
+                series_step,
                 completed: done.len(),
                 error: Stat::of(done.iter().filter_map(|r| r.error)),
                 wall_per_simulated: Stat::of(done.iter().filter_map(|r| r.wall_per_simulated())),
@@ -281,6 +364,7 @@ pub fn csv(groups: &Groups, columns: &[String]) -> String {
         }
         header.push(format!("noise_{c}_mean"));
         header.push(format!("noise_{c}_max"));
+        header.push(format!("peak_of_mean_{c}"));
     }
     let mut out = header
         .iter()
@@ -297,7 +381,8 @@ pub fn csv(groups: &Groups, columns: &[String]) -> String {
             f.push(number(s.map(|s| s.mean)));
             f.push(number(s.map(|s| s.se)));
         }
-        for (p, n) in g.peaks.iter().zip(&g.noise) {
+        let of_mean = g.peaks_of_mean();
+        for ((p, n), m) in g.peaks.iter().zip(&g.noise).zip(&of_mean) {
             for v in [
                 p.map(|s| s.mean),
                 p.map(|s| s.se),
@@ -308,11 +393,43 @@ pub fn csv(groups: &Groups, columns: &[String]) -> String {
             }
             f.push(number(n.map(|s| s.mean)));
             f.push(number(n.map(|s| s.max)));
+            f.push(number(*m));
         }
         out.push_str(&f.join(","));
         out.push('\n');
     }
     out
+}
+
+/// `starts/<g>.csv`: group `g`'s mean smoothed signals from impact.
+pub fn series_csv(group: &Group, columns: &[String], unit: &str) -> Option<String> {
+    let len = group.series.iter().map(Vec::len).max()?;
+    if len == 0 {
+        return None;
+    }
+    let mut header = vec!["t_after_impact[s]".to_string()];
+    for (c, series) in columns.iter().zip(&group.series) {
+        if !series.is_empty() {
+            let c = bare(c);
+            header.push(format!("{c}_mean[{unit}]"));
+            header.push(format!("{c}_se[{unit}]"));
+        }
+    }
+    let mut out = header.join(",");
+    out.push('\n');
+    for k in 0..len {
+        let mut f = vec![format!("{:.6e}", k as f64 * group.series_step)];
+        for series in group.series.iter().filter(|s| !s.is_empty()) {
+            let (m, e) = series
+                .get(k)
+                .map_or((None, None), |v| (Some(v.0), Some(v.1)));
+            f.push(number(m));
+            f.push(number(e));
+        }
+        out.push_str(&f.join(","));
+        out.push('\n');
+    }
+    Some(out)
 }
 
 /// A list of figures in one cell: `6.31 5.74 5.12`, `–` where missing.
@@ -343,6 +460,37 @@ fn range(stats: &[Option<Stat>], digits: usize) -> String {
     }
 }
 
+/// Wagner's Cp_max for a `wagner` sweep whose pressures are in q.
+pub fn wagner_cp(sweep: &Sweep, groups: &Groups) -> Option<f64> {
+    (sweep.reference == Reference::Wagner && groups.unit == "q")
+        .then(|| sweep.points.first().and_then(|p| wedge_entry(&p.case).ok()))
+        .flatten()
+        .map(|(deadrise, _, _)| wagner_cp_theory(deadrise))
+}
+
+/// The plot title of group `g`: the sweep, the group's values, the runs.
+pub fn series_title(sweep: &Sweep, groups: &Groups, g: usize) -> String {
+    let group = &groups.groups[g];
+    let name = std::path::Path::new(&sweep.file)
+        .file_stem()
+        .map_or(sweep.file.clone(), |n| n.to_string_lossy().into_owned());
+    let values: Vec<String> = groups
+        .keys
+        .iter()
+        .zip(&group.values)
+        .map(|(k, v)| format!("{} = {v}", k.rsplit('.').next().unwrap_or(k)))
+        .collect();
+    let values = if values.is_empty() {
+        String::new()
+    } else {
+        format!(" ({})", values.join(", "))
+    };
+    format!(
+        "{name}{values}: mean over {} starts, ±2 standard errors",
+        group.completed
+    )
+}
+
 /// The section of `starts.md`.
 pub fn markdown(sweep: &Sweep, groups: &Groups, columns: &[String]) -> String {
     let mut s = String::new();
@@ -360,9 +508,11 @@ pub fn markdown(sweep: &Sweep, groups: &Groups, columns: &[String]) -> String {
          probe's smoothed peak (its largest centred moving mean over {}, or over two \
          steps where a run's steps are longer; widest here {:.1} ms) and of its noise \
          figure (RMS of raw minus the centred moving mean over the case's noise \
-         window), both in {}; their standard errors (sample deviation over √n) and \
-         ranges over the runs; the mean vertical body force from impact to the end \
-         and the impact speed.\n",
+         window), both in {}; the peak of the mean smoothed signal (the runs' \
+         signals averaged at each time after impact: `starts/<group>.csv` and `.png`), \
+         which the runs' scatter does not lift as it lifts the mean of their own peaks; \
+         the standard errors (sample deviation over √n) and ranges over the runs; the \
+         mean vertical body force from impact to the end and the impact speed.\n",
         sweep
             .starts
             .iter()
@@ -382,10 +532,7 @@ pub fn markdown(sweep: &Sweep, groups: &Groups, columns: &[String]) -> String {
             "Pa"
         },
     );
-    let wagner = (sweep.reference == Reference::Wagner && groups.unit == "q")
-        .then(|| sweep.points.first().and_then(|p| wedge_entry(&p.case).ok()))
-        .flatten()
-        .map(|(deadrise, _, _)| wagner_cp_theory(deadrise));
+    let wagner = wagner_cp(sweep, groups);
     let list = names.join(" ");
     let mut header: Vec<String> = sweep
         .keys
@@ -398,6 +545,10 @@ pub fn markdown(sweep: &Sweep, groups: &Groups, columns: &[String]) -> String {
     header.push(format!("mean peaks {list}, {}", groups.unit));
     if let Some(cp) = wagner {
         header.push(format!("of Wagner's Cp_max {cp:.2}"));
+    }
+    header.push(format!("peaks of the mean signal, {}", groups.unit));
+    if wagner.is_some() {
+        header.push("of Wagner's".into());
     }
     header.extend([
         "standard errors".to_string(),
@@ -418,6 +569,11 @@ pub fn markdown(sweep: &Sweep, groups: &Groups, columns: &[String]) -> String {
         cells.push(cell(g.peaks.iter().map(|p| p.map(|s| s.mean)), digits));
         if let Some(cp) = wagner {
             cells.push(cell(g.peaks.iter().map(|p| p.map(|s| s.mean / cp)), 3));
+        }
+        let of_mean = g.peaks_of_mean();
+        cells.push(cell(of_mean.iter().copied(), digits));
+        if let Some(cp) = wagner {
+            cells.push(cell(of_mean.iter().map(|p| p.map(|x| x / cp)), 3));
         }
         cells.push(cell(g.peaks.iter().map(|p| p.map(|s| s.se)), digits + 1));
         cells.push(range(&g.peaks, digits));
