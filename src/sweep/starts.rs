@@ -296,8 +296,8 @@ pub fn group(sweep: &Sweep, rows: &[Row], columns: usize) -> Groups {
                     }
                     (0..len)
                         .map(|k| {
-                            let s = Stat::of(runs.iter().map(|(v, q)| v[k] / q)).expect("finite");
-                            (s.mean, s.se)
+                            Stat::of(runs.iter().map(|(v, q)| v[k] / q))
+                                .map_or((f64::NAN, f64::NAN), |s| (s.mean, s.se))
                         })
                         .collect()
                 })
