@@ -212,6 +212,21 @@ impl Group {
             .map(|s| s.iter().map(|(m, _)| *m).reduce(f64::max))
             .collect()
     }
+
+    /// When each mean signal peaks, s after impact.
+    pub fn peak_times_of_mean(&self) -> Vec<Option<f64>> {
+        self.series
+            .iter()
+            .map(|s| {
+                let (k, _) = s
+                    .iter()
+                    .enumerate()
+                    .filter(|(_, (m, _))| m.is_finite())
+                    .max_by(|a, b| a.1.0.total_cmp(&b.1.0))?;
+                Some(k as f64 * self.series_step)
+            })
+            .collect()
+    }
 }
 
 /// The groups of a sweep's rows, and the unit their pressures are in.
@@ -365,6 +380,7 @@ pub fn csv(groups: &Groups, columns: &[String]) -> String {
         header.push(format!("noise_{c}_mean"));
         header.push(format!("noise_{c}_max"));
         header.push(format!("peak_of_mean_{c}"));
+        header.push(format!("peak_of_mean_time_{c}"));
     }
     let mut out = header
         .iter()
@@ -382,7 +398,8 @@ pub fn csv(groups: &Groups, columns: &[String]) -> String {
             f.push(number(s.map(|s| s.se)));
         }
         let of_mean = g.peaks_of_mean();
-        for ((p, n), m) in g.peaks.iter().zip(&g.noise).zip(&of_mean) {
+        let at = g.peak_times_of_mean();
+        for (((p, n), m), t) in g.peaks.iter().zip(&g.noise).zip(&of_mean).zip(&at) {
             for v in [
                 p.map(|s| s.mean),
                 p.map(|s| s.se),
@@ -394,6 +411,7 @@ pub fn csv(groups: &Groups, columns: &[String]) -> String {
             f.push(number(n.map(|s| s.mean)));
             f.push(number(n.map(|s| s.max)));
             f.push(number(*m));
+            f.push(number(*t));
         }
         out.push_str(&f.join(","));
         out.push('\n');
@@ -550,6 +568,7 @@ pub fn markdown(sweep: &Sweep, groups: &Groups, columns: &[String]) -> String {
     if wagner.is_some() {
         header.push("of Wagner's".into());
     }
+    header.push("at, ms after impact".into());
     header.extend([
         "standard errors".to_string(),
         "range over runs".into(),
@@ -575,6 +594,10 @@ pub fn markdown(sweep: &Sweep, groups: &Groups, columns: &[String]) -> String {
         if let Some(cp) = wagner {
             cells.push(cell(of_mean.iter().map(|p| p.map(|x| x / cp)), 3));
         }
+        cells.push(cell(
+            g.peak_times_of_mean().iter().map(|t| t.map(|t| t * 1e3)),
+            1,
+        ));
         cells.push(cell(g.peaks.iter().map(|p| p.map(|s| s.se)), digits + 1));
         cells.push(range(&g.peaks, digits));
         cells.push(cell(g.noise.iter().map(|p| p.map(|s| s.mean)), digits));
@@ -592,13 +615,23 @@ pub fn markdown(sweep: &Sweep, groups: &Groups, columns: &[String]) -> String {
         let peaks: Vec<Option<f64>> = (0..columns.len())
             .map(|j| spread(groups.groups.iter().map(|g| g.peaks[j].map(|s| s.mean))))
             .collect();
+        let of_mean: Vec<Vec<Option<f64>>> =
+            groups.groups.iter().map(Group::peaks_of_mean).collect();
+        let signal: Vec<Option<f64>> = (0..columns.len())
+            .map(|j| spread(of_mean.iter().map(|g| g.get(j).copied().flatten())))
+            .collect();
         let force = spread(groups.groups.iter().map(|g| g.mean_force.map(|s| s.mean)));
         let percent = |v: Option<f64>| v.map_or("–".into(), |x| format!("{:.1}", 100.0 * x));
         let _ = writeln!(
             s,
             "\nHow far the groups' means lie apart (largest over smallest, minus one): \
-             peaks {list} {} %; mean force {} %.",
+             mean peaks {list} {} %; peaks of the mean signal {} %; mean force {} %.",
             peaks
+                .iter()
+                .map(|v| percent(*v))
+                .collect::<Vec<_>>()
+                .join(" "),
+            signal
                 .iter()
                 .map(|v| percent(*v))
                 .collect::<Vec<_>>()
