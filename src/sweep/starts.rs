@@ -657,6 +657,19 @@ mod tests {
     }
 
     #[test]
+    fn a_record_is_sampled_from_its_start_by_linear_interpolation() {
+        let times = [0.0, 1.0, 3.0];
+        let values = [0.0, 10.0, 30.0];
+        assert_eq!(
+            sample(&times, &values, 0.5, 0.5),
+            [5.0, 10.0, 15.0, 20.0, 25.0, 30.0]
+        );
+        // Before the first sample the first value holds; nothing past the end.
+        assert_eq!(sample(&times, &values, -1.0, 2.0), [0.0, 10.0, 30.0]);
+        assert!(sample(&[], &[], 0.0, 1.0).is_empty());
+    }
+
+    #[test]
     fn the_spread_needs_every_group() {
         assert!((spread([Some(2.0), Some(2.5)]).expect("two") - 0.25).abs() < 1e-15);
         assert_eq!(spread([Some(2.0), None]), None);
