@@ -227,7 +227,13 @@ pub fn draw_starts(
         .map_err(|e| e.to_string())?;
     chart
         .configure_mesh()
-        .x_desc("time after impact, ms")
+        .x_desc(match group.impact_speed {
+            Some(v) if v.max > v.min => format!(
+                "time after impact, ms, at the mean impact speed {:.3} m/s (each run's t·V / V_mean)",
+                v.mean
+            ),
+            _ => "time after impact, ms".into(),
+        })
         .y_desc(format!("smoothed pressure, {unit}"))
         .label_style((FAMILY, 15))
         .axis_desc_style((FAMILY, 17))

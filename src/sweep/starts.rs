@@ -30,10 +30,13 @@ pub struct RunFigures {
     pub noise: Vec<Option<f64>>,
     /// The width the peaks were smoothed over, s (the widest of the columns').
     pub peak_window: f64,
-    /// Each pressure column's moving mean over the peak window, Pa, sampled
-    /// every `series_step` from impact to the record's end.
-    pub series: Vec<Vec<f64>>,
-    /// The sampling step of `series`, s: a twentieth of the asked window.
+    /// The record's times after impact, s (empty without an impact).
+    pub times_after_impact: Vec<f64>,
+    /// Each pressure column's moving mean over the peak window, Pa, at
+    /// `times_after_impact` (empty without an impact).
+    pub smoothed: Vec<Vec<f64>>,
+    /// The step the group's mean signal is sampled at, s: a twentieth of
+    /// the asked window.
     pub series_step: f64,
 }
 
@@ -101,6 +104,9 @@ impl RunFigures {
             dynamic,
             impact_speed,
             mean_force_after_impact,
+            times_after_impact: impact_time
+                .map(|t0| times.iter().map(|t| t - t0).collect())
+                .unwrap_or_default(),
             series_step: window / 20.0,
             ..Self::default()
         };
@@ -108,7 +114,7 @@ impl RunFigures {
             let Some(k) = history.columns.iter().position(|c| c == name) else {
                 figures.peaks.push(None);
                 figures.noise.push(None);
-                figures.series.push(Vec::new());
+                figures.smoothed.push(Vec::new());
                 continue;
             };
             let values: Vec<f64> = history.rows.iter().map(|r| r[k]).collect();
@@ -121,12 +127,10 @@ impl RunFigures {
             figures.peak_window = figures.peak_window.max(peak.window);
             figures.peaks.push(Some(peak.smoothed_max));
             figures.noise.push(Some(noise.noise));
-            figures.series.push(match impact_time {
-                Some(t0) => {
-                    let smoothed = moving_mean(&times, &values, peak.window);
-                    sample(&times, &smoothed, t0, figures.series_step)
-                }
-                None => Vec::new(),
+            figures.smoothed.push(if impact_time.is_some() {
+                moving_mean(&times, &values, peak.window)
+            } else {
+                Vec::new()
             });
         }
         figures
@@ -195,8 +199,9 @@ pub struct Group {
     /// Each pressure column's noise, in `unit`.
     pub noise: Vec<Option<Stat>>,
     /// The mean over the runs of each pressure column's smoothed signal
-    /// from impact, with its standard error, in `unit` (empty where the
-    /// runs have no impact or were sampled at different steps).
+    /// from impact, with its standard error, in `unit`, against the time
+    /// after impact scaled to the group's mean impact speed (empty where
+    /// a run has no impact, or the runs ask different steps).
     pub series: Vec<Vec<(f64, f64)>>,
     /// Its sampling step, s.
     pub series_step: f64,
@@ -299,11 +304,26 @@ pub fn group(sweep: &Sweep, rows: &[Row], columns: usize) -> Groups {
                 };
             let series_step = figures.first().map_or(0.0, |f| f.series_step);
             let same_step = figures.iter().all(|f| f.series_step == series_step);
+            // A faster run reaches each stage of the entry sooner (Wagner's
+            // wetted width grows as V t): its record is read at
+            // t = τ V̄ / V for the group's time τ at the mean speed V̄.
+            let speed = Stat::of(figures.iter().filter_map(|f| f.impact_speed)).map(|s| s.mean);
+            let stretch = |f: &RunFigures| match (speed, f.impact_speed) {
+                (Some(mean), Some(v)) if v > 0.0 => mean / v,
+                _ => 1.0,
+            };
             let series = (0..columns)
                 .map(|j| {
-                    let runs: Vec<(&Vec<f64>, f64)> = figures
+                    let runs: Vec<(Vec<f64>, f64)> = figures
                         .iter()
-                        .filter_map(|f| Some((f.series.get(j)?, scale(f)?)))
+                        .filter_map(|f| {
+                            let smoothed = f.smoothed.get(j).filter(|v| !v.is_empty())?;
+                            let step = series_step * stretch(f);
+                            Some((
+                                sample(&f.times_after_impact, smoothed, 0.0, step),
+                                scale(f)?,
+                            ))
+                        })
                         .collect();
                     let len = runs.iter().map(|(v, _)| v.len()).min().unwrap_or(0);
                     if !same_step || runs.len() < figures.len() || len == 0 {
@@ -527,7 +547,9 @@ pub fn markdown(sweep: &Sweep, groups: &Groups, columns: &[String]) -> String {
          steps where a run's steps are longer; widest here {:.1} ms) and of its noise \
          figure (RMS of raw minus the centred moving mean over the case's noise \
          window), both in {}; the peak of the mean smoothed signal (the runs' \
-         signals averaged at each time after impact: `starts/<group>.csv` and `.png`), \
+         signals averaged at each time after impact, each run's time scaled by its \
+         impact speed over the group's mean, t·V/V̄, so that the wetted width, which \
+         grows as V t, lines up: `starts/<group>.csv` and `.png`), \
          which the runs' scatter does not lift as it lifts the mean of their own peaks; \
          the standard errors (sample deviation over √n) and ranges over the runs; the \
          mean vertical body force from impact to the end and the impact speed.\n",
@@ -667,6 +689,49 @@ mod tests {
         // Before the first sample the first value holds; nothing past the end.
         assert_eq!(sample(&times, &values, -1.0, 2.0), [0.0, 10.0, 30.0]);
         assert!(sample(&[], &[], 0.0, 1.0).is_empty());
+    }
+
+    /// Two runs whose signals are the wetted stage `V t` itself,
+    /// at 1 and 2 m/s: read at `t·V/V̄` they line up, so their mean is the
+    /// stage `V̄ τ` with no scatter.
+    #[test]
+    fn the_mean_signal_reads_each_run_at_its_own_stage() {
+        let text = r#"
+base = "cases/wedge45_drop.toml"
+reference = "fine"
+finest = { "wedge.drop_height" = 0.05 }
+starts = ["wedge.drop_height"]
+[vary]
+"wedge.drop_height" = [0.05, 0.2]
+"#;
+        let sweep = Sweep::parse(text, "s.toml", std::path::Path::new(".")).expect("parses");
+        let run = |k: usize, speed: f64| {
+            let times: Vec<f64> = (0..=400).map(|i| i as f64 * 1e-4).collect();
+            Row {
+                index: k,
+                values: vec![format!("{k}")],
+                status: "completed".into(),
+                figures: Some(RunFigures {
+                    dynamic: Some(1.0),
+                    impact_speed: Some(speed),
+                    smoothed: vec![times.iter().map(|t| speed * t).collect()],
+                    times_after_impact: times,
+                    series_step: 1e-4,
+                    ..RunFigures::default()
+                }),
+                ..Row::default()
+            }
+        };
+        let groups = group(&sweep, &[run(0, 1.0), run(1, 2.0)], 1);
+        assert_eq!(groups.groups.len(), 1, "both are starts of one group");
+        let series = &groups.groups[0].series[0];
+        // The slower run's record (40 ms at 1 m/s) ends at τ = 40 ms / 1.5.
+        assert_eq!(series.len(), 267);
+        for (k, (mean, se)) in series.iter().enumerate() {
+            let stage = 1.5 * k as f64 * 1e-4;
+            assert!((mean - stage).abs() < 1e-12, "{k}: {mean}");
+            assert!(*se < 1e-12, "{k}: {se}");
+        }
     }
 
     #[test]
