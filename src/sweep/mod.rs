@@ -883,7 +883,7 @@ impl<'a> Scorer<'a> {
         if !self.sweep.starts.is_empty() {
             row.figures = Some(RunFigures::from_record(
                 &record.history,
-                s,
+                impact(&record),
                 &point.case,
                 &self.pressure_columns,
                 self.sweep.peak_window,

@@ -9,9 +9,10 @@
 
 use std::fmt::Write as _;
 
+use crate::compare::interpolate;
 use crate::run::ProbeHistory;
 use crate::signal::{moving_mean, noise_figure};
-use crate::validation::{mean_over, wagner_cp_theory, wedge_entry};
+use crate::validation::{FineFigures, wagner_cp_theory, wedge_entry};
 
 use super::{Reference, Row, Sweep, csv_field, number, short};
 
@@ -41,69 +42,43 @@ pub struct RunFigures {
 }
 
 /// `values` at `from`, `from + step`, … up to the last of `times`, linearly
-/// interpolated (held at the ends).
+/// interpolated (the first value held before the first sample).
 fn sample(times: &[f64], values: &[f64], from: f64, step: f64) -> Vec<f64> {
-    let Some(&end) = times.last() else {
+    let Some(&first) = times.first() else {
         return Vec::new();
     };
-    let mut out = Vec::new();
-    let mut j = 0;
-    for k in 0.. {
-        let t = from + k as f64 * step;
-        if t > end {
-            break;
-        }
-        while j + 1 < times.len() && times[j + 1] < t {
-            j += 1;
-        }
-        let v = if t <= times[0] || j + 1 == times.len() {
-            values[j]
-        } else {
-            let a = (t - times[j]) / (times[j + 1] - times[j]);
-            values[j] + a * (values[j + 1] - values[j])
-        };
-        out.push(v);
-    }
-    out
+    (0..)
+        .map(|k| from + k as f64 * step)
+        .map_while(|t| interpolate(times, values, t.max(first)))
+        .collect()
 }
 
 impl RunFigures {
-    /// From a finished run's record: `pressure_columns` are the sweep's
-    /// pressure columns, `peak_window` the width to smooth peaks over (the
-    /// case's noise window if `None`).
+    /// From a finished run's record and its summary's impact time and
+    /// speed (for a constant-speed entry, its contact and speed where the
+    /// summary has none): `pressure_columns` are the sweep's pressure
+    /// columns, `peak_window` the width to smooth peaks over (the case's
+    /// noise window if `None`).
     pub fn from_record(
         history: &ProbeHistory,
-        summary: &serde_json::Value,
+        (impact_time, impact_speed): (Option<f64>, Option<f64>),
         case: &crate::case::CaseFile,
         pressure_columns: &[String],
         peak_window: Option<f64>,
     ) -> Self {
-        let wedge = &summary["wedge"];
         let entry = wedge_entry(case).ok();
-        let impact_time = wedge["impact_time"]
-            .as_f64()
-            .or(entry.map(|(_, _, contact)| contact));
-        let impact_speed = wedge["impact_velocity"]
-            .as_f64()
-            .or(entry.map(|(_, speed, _)| speed));
-        let dynamic = impact_speed
-            .map(|v| 0.5 * case.fluid.density * v * v)
-            .filter(|q| *q > 0.0);
-        let end = history.rows.last().map_or(0.0, |r| r[0]);
-        let mean_force_after_impact = history
-            .columns
-            .iter()
-            .position(|c| c.ends_with("_fy[N/m]"))
-            .zip(impact_time)
-            .map(|(f, t0)| mean_over(history, f, t0, end))
-            .filter(|m| m.is_finite());
-        let times: Vec<f64> = history.rows.iter().map(|r| r[0]).collect();
+        let impact_time = impact_time.or(entry.map(|(_, _, contact)| contact));
+        let impact_speed = impact_speed.or(entry.map(|(_, speed, _)| speed));
         let noise_window = case.output.noise_window;
+        let fine = FineFigures::from_record(history, impact_time, impact_speed, noise_window);
         let window = peak_window.unwrap_or(noise_window);
+        let times: Vec<f64> = history.rows.iter().map(|r| r[0]).collect();
         let mut figures = Self {
-            dynamic,
+            dynamic: impact_speed
+                .map(|v| 0.5 * case.fluid.density * v * v)
+                .filter(|q| *q > 0.0),
             impact_speed,
-            mean_force_after_impact,
+            mean_force_after_impact: fine.mean_force_after_impact,
             times_after_impact: impact_time
                 .map(|t0| times.iter().map(|t| t - t0).collect())
                 .unwrap_or_default(),
@@ -111,16 +86,17 @@ impl RunFigures {
             ..Self::default()
         };
         for name in pressure_columns {
-            let Some(k) = history.columns.iter().position(|c| c == name) else {
+            let found = fine.probes.iter().find(|(c, _)| c == name);
+            let column = history.columns.iter().position(|c| c == name);
+            let (Some((_, noise)), Some(k)) = (found, column) else {
                 figures.peaks.push(None);
                 figures.noise.push(None);
                 figures.smoothed.push(Vec::new());
                 continue;
             };
             let values: Vec<f64> = history.rows.iter().map(|r| r[k]).collect();
-            let noise = noise_figure(&times, &values, noise_window);
             let peak = if window == noise_window {
-                noise
+                *noise
             } else {
                 noise_figure(&times, &values, window)
             };
@@ -247,23 +223,20 @@ pub struct Groups {
     pub peak_window: f64,
 }
 
-/// Groups `rows` (one per point, in grid order) by their non-start values.
-pub fn group(sweep: &Sweep, rows: &[Row], columns: usize) -> Groups {
-    let keys: Vec<String> = sweep
-        .keys
+/// The items of `per_key` (one per varied key) whose keys are not starts.
+fn non_start<T: Clone>(sweep: &Sweep, per_key: &[T]) -> Vec<T> {
+    per_key
         .iter()
         .zip(&sweep.start_keys)
-        .filter(|(_, s)| !**s)
-        .map(|(k, _)| k.clone())
-        .collect();
-    let label = |r: &Row| -> Vec<String> {
-        r.values
-            .iter()
-            .zip(&sweep.start_keys)
-            .filter(|(_, s)| !**s)
-            .map(|(v, _)| v.clone())
-            .collect()
-    };
+        .filter(|(_, start)| !**start)
+        .map(|(x, _)| x.clone())
+        .collect()
+}
+
+/// Groups `rows` (one per point, in grid order) by their non-start values.
+pub fn group(sweep: &Sweep, rows: &[Row], columns: usize) -> Groups {
+    let keys = non_start(sweep, &sweep.keys);
+    let label = |r: &Row| non_start(sweep, &r.values);
     let completed: Vec<&Row> = rows.iter().filter(|r| r.status == "completed").collect();
     let unit = if completed
         .iter()
@@ -512,11 +485,10 @@ pub fn series_title(sweep: &Sweep, groups: &Groups, g: usize) -> String {
     let name = std::path::Path::new(&sweep.file)
         .file_stem()
         .map_or(sweep.file.clone(), |n| n.to_string_lossy().into_owned());
-    let values: Vec<String> = groups
-        .keys
+    let values: Vec<String> = non_start(sweep, &sweep.short_keys())
         .iter()
         .zip(&group.values)
-        .map(|(k, v)| format!("{} = {v}", k.rsplit('.').next().unwrap_or(k)))
+        .map(|(k, v)| format!("{k} = {v}"))
         .collect();
     let values = if values.is_empty() {
         String::new()
@@ -574,13 +546,7 @@ pub fn markdown(sweep: &Sweep, groups: &Groups, columns: &[String]) -> String {
     );
     let wagner = wagner_cp(sweep, groups);
     let list = names.join(" ");
-    let mut header: Vec<String> = sweep
-        .keys
-        .iter()
-        .zip(&sweep.start_keys)
-        .filter(|(_, s)| !**s)
-        .map(|(k, _)| k.rsplit('.').next().unwrap_or(k).to_string())
-        .collect();
+    let mut header = non_start(sweep, &sweep.short_keys());
     header.push("runs".into());
     header.push(format!("mean peaks {list}, {}", groups.unit));
     if let Some(cp) = wagner {
