@@ -112,15 +112,17 @@ impl Preset {
 /// soft condition): at its spacing and step that lowers the probe noise
 /// from 0.11-1.38 to 0.07-0.25 q and brings its peaks, on means over 25
 /// starts, from +20..+27 % to -9..+14 % of Fine's as it was before the case
-/// damped its ringing, -8..+17 % of the damped Fine's (which the soft
-/// condition moves by under 4 %); at a 1-2 ms step the soft condition's
-/// peaks rise again (docs/benchmarks.md, "Live against Fine"). `mps-lab
+/// damped its ringing, -8..+17 % of the damped Fine's three starts (which
+/// the soft condition moves by under 4 %) and -5..+19 % of Fine run from
+/// the same 25 starts; at a 1-2 ms step the soft condition's peaks rise
+/// again, and no other solver key near Live's takes every probe within
+/// 15 % (docs/benchmarks.md, "Live against Fine"). `mps-lab
 /// --bench-accuracy` measures each on the 45° drop.
 pub const PRESETS: [Preset; 4] = [
     Preset {
         name: "live",
         label: "Live: l0 = 0.02 m, Courant 0.4, tolerance 1e-3, Δt ≤ 4 ms, soft surface",
-        measured: "about 4× real time (1.2× on slow days here); force +2.4% of Fine, P1..P5 peaks -8..+17% on means over 25 starts (Fine smoothed alike, over 8 ms; -9..+14% before the case damped Fine's ringing), probe noise 0.07-0.25 q",
+        measured: "1.2-4× real time here (2 threads; the host's speed moves by up to 3× between days); force +2.2% of Fine, P1..P5 peaks -5..+19% of Fine's on means over 25 starts, Fine run from the same starts (both over 8 ms; the bar is 15%), probe noise 0.07-0.25 q",
         l0: 0.02,
         courant: 0.4,
         ppe_tolerance: 1e-3,
