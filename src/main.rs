@@ -1,6 +1,7 @@
 //! `mps-lab`: the sandbox window (default), the headless runner
 //! (`--no-window`), or a sweep of headless runs (`mps-lab sweep FILE`).
 
+use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
@@ -198,8 +199,17 @@ fn sweep(args: &SweepArgs) -> ExitCode {
                 eprintln!("error: {e}");
                 return ExitCode::from(2);
             }
+            // A reader that stops early (`| head`) closes the pipe: stop
+            // quietly then, as other filters do, instead of panicking.
+            let mut stdout = std::io::stdout().lock();
             for k in 0..sweep.points.len() {
-                println!("{}", sweep.command(&exe, &dir, k));
+                if let Err(e) = writeln!(stdout, "{}", sweep.command(&exe, &dir, k)) {
+                    if e.kind() == std::io::ErrorKind::BrokenPipe {
+                        return ExitCode::SUCCESS;
+                    }
+                    eprintln!("error: cannot write the commands: {e}");
+                    return ExitCode::from(2);
+                }
             }
             return ExitCode::SUCCESS;
         }

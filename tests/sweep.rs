@@ -181,6 +181,33 @@ fn printed_commands_run_in_parallel_and_are_collected() {
     }
 }
 
+/// A reader that stops early (`| head -1`) closes the pipe: the command
+/// list stops there without a panic and exits 0, as a filter does.
+#[test]
+fn printed_commands_stop_quietly_when_the_reader_leaves() {
+    let sweeps = tempfile::tempdir().expect("temp dir");
+    let case = std::fs::read_to_string(
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("cases/hydrostatic.toml"),
+    )
+    .expect("case");
+    write(sweeps.path(), "still_base.toml", &case);
+    let file = write(sweeps.path(), "still.toml", HYDROSTATIC);
+    let out_arg = sweeps.path().join("out").display().to_string();
+    let mut child = Command::new(env!("CARGO_BIN_EXE_mps-lab"))
+        .args(["sweep", &file, "--print-commands", "--out", &out_arg])
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .expect("binary runs");
+    // Close the read end before the commands are written (the sweep's
+    // folder is prepared first), so that the first write finds no reader.
+    drop(child.stdout.take());
+    let output = child.wait_with_output().expect("binary ends");
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert!(output.status.success(), "{:?}: {stderr}", output.status);
+    assert!(!stderr.contains("panicked"), "{stderr}");
+}
+
 #[test]
 fn a_fine_sweep_is_scored_against_its_finest_point() {
     let dir = tempfile::tempdir().expect("temp dir");
