@@ -130,15 +130,21 @@ reference = "hydrostatic"
 "solver.max_dt" = [1e-3, 5e-4]
 "#;
 
-#[test]
-fn printed_commands_run_in_parallel_and_are_collected() {
-    let sweeps = tempfile::tempdir().expect("temp dir");
+/// Writes the still-tank sweep and its base case into `dir`; returns the
+/// sweep file's path.
+fn still_sweep(dir: &Path) -> String {
     let case = std::fs::read_to_string(
         Path::new(env!("CARGO_MANIFEST_DIR")).join("cases/hydrostatic.toml"),
     )
     .expect("case");
-    write(sweeps.path(), "still_base.toml", &case);
-    let file = write(sweeps.path(), "still.toml", HYDROSTATIC);
+    write(dir, "still_base.toml", &case);
+    write(dir, "still.toml", HYDROSTATIC)
+}
+
+#[test]
+fn printed_commands_run_in_parallel_and_are_collected() {
+    let sweeps = tempfile::tempdir().expect("temp dir");
+    let file = still_sweep(sweeps.path());
     let out = sweeps.path().join("out");
     let out_arg = out.display().to_string();
     let printed = mps_lab(&["sweep", &file, "--print-commands", "--out", &out_arg]);
@@ -186,12 +192,7 @@ fn printed_commands_run_in_parallel_and_are_collected() {
 #[test]
 fn printed_commands_stop_quietly_when_the_reader_leaves() {
     let sweeps = tempfile::tempdir().expect("temp dir");
-    let case = std::fs::read_to_string(
-        Path::new(env!("CARGO_MANIFEST_DIR")).join("cases/hydrostatic.toml"),
-    )
-    .expect("case");
-    write(sweeps.path(), "still_base.toml", &case);
-    let file = write(sweeps.path(), "still.toml", HYDROSTATIC);
+    let file = still_sweep(sweeps.path());
     let out_arg = sweeps.path().join("out").display().to_string();
     let mut child = Command::new(env!("CARGO_BIN_EXE_mps-lab"))
         .args(["sweep", &file, "--print-commands", "--out", &out_arg])
