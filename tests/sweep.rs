@@ -194,16 +194,15 @@ fn printed_commands_stop_quietly_when_the_reader_leaves() {
     let sweeps = tempfile::tempdir().expect("temp dir");
     let file = still_sweep(sweeps.path());
     let out_arg = sweeps.path().join("out").display().to_string();
-    let mut child = Command::new(env!("CARGO_BIN_EXE_mps-lab"))
+    // The read end is closed before the binary starts, so its first write
+    // finds no reader whatever the timing.
+    let (reader, writer) = std::io::pipe().expect("pipe");
+    drop(reader);
+    let output = Command::new(env!("CARGO_BIN_EXE_mps-lab"))
         .args(["sweep", &file, "--print-commands", "--out", &out_arg])
-        .stdout(std::process::Stdio::piped())
-        .stderr(std::process::Stdio::piped())
-        .spawn()
+        .stdout(writer)
+        .output()
         .expect("binary runs");
-    // Close the read end before the commands are written (the sweep's
-    // folder is prepared first), so that the first write finds no reader.
-    drop(child.stdout.take());
-    let output = child.wait_with_output().expect("binary ends");
     let stderr = String::from_utf8_lossy(&output.stderr);
     assert!(output.status.success(), "{:?}: {stderr}", output.status);
     assert!(!stderr.contains("panicked"), "{stderr}");
